@@ -1,0 +1,101 @@
+"""The public method API: what a third-party method implements and what it receives.
+
+A method is any class constructible with no arguments that has
+
+- ``fit(self, task, demos, *, budget, seed) -> None``
+- ``behaviors(self, n, *, seed) -> Behaviors``
+
+and, optionally,
+
+- ``set_overrides(self, overrides: dict[str, str]) -> None`` — accept ``--set key=value`` options
+  (raise ``ValueError`` naming the valid keys for an unknown one);
+- ``config(self) -> dict`` — the effective configuration, stored in the run record;
+- ``save(self, directory: Path) -> None`` / ``load(self, directory: Path, task) -> None`` —
+  checkpointing (``gsd-bench evaluate --checkpoint``);
+- ``learns: bool`` class attribute — ``False`` for methods that need no training (oracles).
+
+Methods register under the entry-point group ``gsd_bench.methods`` (see README) or are named on
+the command line as ``package.module:ClassName``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+from gsd_bench.types import Trajectory
+
+TIERS = ("smoke", "quick", "paper")
+
+
+@runtime_checkable
+class Behaviors(Protocol):
+    """n behaviours acting in parallel (one latent each for latent-variable methods)."""
+
+    def reset(self) -> None:
+        """Called at the start of every episode (before the first ``act``)."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Map observations (n, obs_dim) to actions (n, act_dim)."""
+
+
+@runtime_checkable
+class BatchedEnv(Protocol):
+    """Many copies of a fixed-horizon environment stepped in one call.
+
+    Episodes never end early: after ``horizon`` steps the caller calls ``reset``. Actions are
+    clipped to the action box by the environment.
+    """
+
+    num_envs: int
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Start new episodes; returns obs (num_envs, obs_dim) and info arrays."""
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Advance every copy; returns obs (num_envs, obs_dim), rewards (num_envs,), info."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Budget:
+    """How much a method may spend, by tier."""
+
+    tier: str
+    """One of ``smoke`` (seconds, for tests), ``quick`` (minutes), ``paper`` (the paper's budget)."""
+    env_steps: int
+    """Environment steps an online method may take (offline methods may ignore it)."""
+    pool_size: int
+    """Behaviours sampled for evaluation (1500 at ``paper``)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Task:
+    """What a method knows about the problem: spaces and an environment factory — never ω."""
+
+    domain_id: str
+    split: str
+    obs_dim: int
+    act_dim: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    horizon: int
+    make_env: Callable[[int, int], BatchedEnv]
+    """``make_env(num_envs, seed)`` returns a batched environment (task rewards are there, but an
+    imitation method should not use them)."""
+    validation_demos: Sequence[Trajectory] = field(default_factory=tuple)
+    """Held-out intervals' demos, for offline early stopping only (paper App. D)."""
+
+
+@runtime_checkable
+class Method(Protocol):
+    def fit(self, task: Task, demos: Sequence[Trajectory], *, budget: Budget, seed: int) -> None: ...
+
+    def behaviors(self, n: int, *, seed: int) -> Behaviors: ...
+
+
+def method_config(method: Any) -> dict:
+    """The effective config a method reports (``{}`` if it does not report one)."""
+    fn = getattr(method, "config", None)
+    return dict(fn()) if callable(fn) else {}

@@ -1,0 +1,208 @@
+"""Demonstration sets: deterministic generation, shipping with a sha256 manifest, verified loading.
+
+Layout under the demos folder (``demos/`` in the repository, or ``$GSD_BENCH_DEMOS``)::
+
+    manifest.json            {"files": {"<rel path>": {"sha256", "bytes"}}, "domains": {...}}
+    <domain>/demos.npz       obs (25, T+1, obs_dim) float32, acts (25, T, act_dim) float32,
+                             omega_target (25,), omega_measured (25,), interval (25,) int64
+
+Demos are interval-major (5 of I1, then I2, …). ``omega_measured`` is the factor measured from the
+rollout (what the protocol treats as the demo's ω); ``omega_target`` is the value the expert was
+commanded with.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gsd_bench.domains import get_domain
+from gsd_bench.domains.base import DomainSpec
+from gsd_bench.io import atomic_write_bytes, atomic_write_json, load_npz, npz_bytes, sha256_file
+from gsd_bench.rollout import collect
+from gsd_bench.splits import check_split, sample_demo_factors
+from gsd_bench.types import Trajectory
+
+DEMO_SEED = 0
+MANIFEST = "manifest.json"
+
+
+class DemoFileError(RuntimeError):
+    """A demo file is missing, truncated or fails its checksum."""
+
+
+def default_demos_dir() -> Path:
+    env = os.environ.get("GSD_BENCH_DEMOS")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent / "demos"
+
+
+def demo_file(domain_id: str) -> str:
+    return f"{domain_id}/demos.npz"
+
+
+@dataclass(frozen=True)
+class DemoSet:
+    """All 25 demonstrations of a domain, with their factors (evaluation-side only)."""
+
+    domain_id: str
+    obs: np.ndarray
+    """(25, T+1, obs_dim)"""
+    acts: np.ndarray
+    """(25, T, act_dim)"""
+    omega_target: np.ndarray
+    """(25,) commanded factor values"""
+    omega_measured: np.ndarray
+    """(25,) factor measured from each demo"""
+    interval: np.ndarray
+    """(25,) interval index 0..4"""
+
+    def __post_init__(self) -> None:
+        n = len(self.obs)
+        for name in ("acts", "omega_target", "omega_measured", "interval"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"demo set {self.domain_id}: {name} has {len(getattr(self, name))} rows, obs has {n}")
+
+    def trajectories(self, intervals: tuple[int, ...]) -> list[Trajectory]:
+        """The demos of the given intervals as method-facing trajectories (no ω)."""
+        keep = np.isin(self.interval, intervals)
+        return [Trajectory(self.obs[i], self.acts[i]) for i in np.flatnonzero(keep)]
+
+    def split(self, split: str) -> tuple[list[Trajectory], list[Trajectory]]:
+        """(train demos, validation demos) for a split."""
+        train, test = check_split(split)
+        return self.trajectories(train), self.trajectories(test)
+
+
+def generate(spec: DomainSpec, seed: int = DEMO_SEED) -> dict[str, np.ndarray]:
+    """Roll out the expert on the 25 sampled factor targets (deterministic for a given seed)."""
+    omega, interval = sample_demo_factors(spec.factor_range, seed)
+    command = spec.demo_omegas(omega) if spec.demo_omegas else omega
+    env = spec.make_env(len(omega), seed)
+    expert = spec.make_expert(command, seed)
+    ro = collect(
+        env, expert, horizon=spec.horizon, act_dim=spec.act_dim,
+        action_low=spec.action_low, action_high=spec.action_high, seed=seed, who="expert",
+    )
+    return {
+        "obs": ro.obs.astype(np.float32),
+        "acts": ro.acts.astype(np.float32),
+        "omega_target": omega.astype(np.float64),
+        "omega_measured": spec.measure_factor(ro).astype(np.float64),
+        "interval": interval.astype(np.int64),
+    }
+
+
+def read_manifest(demos_dir: Path) -> dict:
+    path = Path(demos_dir) / MANIFEST
+    if not path.exists():
+        return {"files": {}, "domains": {}}
+    return json.loads(path.read_text())
+
+
+def register_file(demos_dir: Path, rel: str, domain_entry: tuple[str, dict] | None = None) -> None:
+    """Record ``rel``'s checksum (and optionally a domain's metadata) in the manifest, atomically."""
+    demos_dir = Path(demos_dir)
+    manifest = read_manifest(demos_dir)
+    path = demos_dir / rel
+    manifest["files"][rel] = {"sha256": sha256_file(path), "bytes": path.stat().st_size}
+    if domain_entry is not None:
+        manifest["domains"][domain_entry[0]] = domain_entry[1]
+    manifest["files"] = dict(sorted(manifest["files"].items()))
+    manifest["domains"] = dict(sorted(manifest["domains"].items()))
+    atomic_write_json(demos_dir / MANIFEST, manifest)
+
+
+def write(domain_id: str, demos_dir: Path, seed: int = DEMO_SEED) -> Path:
+    """Generate a domain's demos into ``demos_dir`` and update the manifest."""
+    spec = get_domain(domain_id)
+    arrays = generate(spec, seed)
+    rel = demo_file(domain_id)
+    atomic_write_bytes(Path(demos_dir) / rel, npz_bytes(arrays))
+    entry = {
+        "file": rel,
+        "seed": seed,
+        "factor_range": list(spec.factor_range),
+        "demos": [
+            {
+                "index": i,
+                "interval": int(arrays["interval"][i]),
+                "omega_target": float(arrays["omega_target"][i]),
+                "omega_measured": float(arrays["omega_measured"][i]),
+            }
+            for i in range(len(arrays["interval"]))
+        ],
+    }
+    register_file(demos_dir, rel, (domain_id, entry))
+    return Path(demos_dir) / rel
+
+
+def _regenerate_hint(domain_id: str) -> str:
+    return f"regenerate it with `gsd-bench generate-demos --domain {domain_id}`"
+
+
+def verify_file(demos_dir: Path, rel: str, domain_id: str) -> Path:
+    """Check that ``rel`` exists and matches its manifest checksum; raise ``DemoFileError``."""
+    demos_dir = Path(demos_dir)
+    path = demos_dir / rel
+    expected = read_manifest(demos_dir)["files"].get(rel)
+    if not path.exists():
+        raise DemoFileError(f"demo file {path} is missing; {_regenerate_hint(domain_id)}")
+    if expected is None:
+        raise DemoFileError(f"demo file {path} is not in {demos_dir / MANIFEST}; {_regenerate_hint(domain_id)}")
+    size = path.stat().st_size
+    if size != expected["bytes"]:
+        raise DemoFileError(
+            f"demo file {path} is truncated or altered ({size} bytes, manifest says "
+            f"{expected['bytes']}); {_regenerate_hint(domain_id)}"
+        )
+    if sha256_file(path) != expected["sha256"]:
+        raise DemoFileError(f"demo file {path} fails its sha256 checksum; {_regenerate_hint(domain_id)}")
+    return path
+
+
+def load(domain_id: str, demos_dir: Path | None = None) -> DemoSet:
+    """Load and verify a domain's shipped demos."""
+    get_domain(domain_id)  # unknown domain -> clear error first
+    demos_dir = Path(demos_dir) if demos_dir is not None else default_demos_dir()
+    path = verify_file(demos_dir, demo_file(domain_id), domain_id)
+    try:
+        arrays = load_npz(path)
+        return DemoSet(domain_id=domain_id, **arrays)
+    except (ValueError, TypeError, OSError, KeyError) as exc:
+        raise DemoFileError(f"demo file {path} cannot be read ({exc}); {_regenerate_hint(domain_id)}") from exc
+
+
+def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
+    """Regenerate into a temp folder and compare bytes with what is shipped.
+
+    Returns a list of problems (empty when every file is bit-identical).
+    """
+    demos_dir = Path(demos_dir) if demos_dir is not None else default_demos_dir()
+    shipped = read_manifest(demos_dir)
+    problems = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for d in domain_ids:
+            rel = demo_file(d)
+            if rel not in shipped["files"]:
+                problems.append(f"{d}: {rel} is not in the shipped manifest")
+                continue
+            seed = shipped["domains"].get(d, {}).get("seed", DEMO_SEED)
+            # Files the generator reads (e.g. an expert checkpoint) come from the shipped folder.
+            for extra in shipped["files"]:
+                if extra.startswith(f"{d}/") and extra != rel:
+                    (Path(tmp) / extra).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(demos_dir / extra, Path(tmp) / extra)
+            fresh = Path(tmp) / rel
+            fresh.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(fresh, npz_bytes(generate(get_domain(d), seed)))
+            if sha256_file(fresh) != shipped["files"][rel]["sha256"]:
+                problems.append(f"{d}: regenerated {rel} differs from the shipped file")
+    return problems

@@ -1,0 +1,54 @@
+"""The domain abstraction: everything the protocol needs to know about one benchmark domain."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from gsd_bench.api import BatchedEnv, Behaviors, Budget
+from gsd_bench.types import Rollout
+
+
+@dataclass(frozen=True, kw_only=True)
+class DomainSpec:
+    """A benchmark domain. A new domain is one module defining a ``DomainSpec`` plus one line in
+    ``gsd_bench.domains.DOMAINS``."""
+
+    id: str
+    """Short id used on the command line and in records, e.g. ``pointmaze``."""
+    gym_id: str
+    """Namespaced, versioned Gymnasium id, e.g. ``gsd_bench/PointMaze-v0``."""
+    factor_name: str
+    """What ω is, in words (shown in tables and plots)."""
+    factor_range: tuple[float, float]
+    """Ω = [lo, hi], split into 5 equal intervals by the protocol."""
+    horizon: int
+    """Fixed episode length in policy steps."""
+    return_range: tuple[float, float]
+    """(lo, hi) used to normalise the task return: (R − lo) / (hi − lo)."""
+    episodes_per_behavior: int
+    """E: episodes per behaviour at evaluation (5 for stochastic domains, else 1)."""
+    obs_dim: int
+    act_dim: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    budgets: Mapping[str, Budget]
+    """Budget per tier (``smoke``, ``quick``, ``paper``)."""
+    make_env: Callable[[int, int | None], BatchedEnv]
+    """``make_env(num_envs, seed)`` -> batched environment."""
+    make_expert: Callable[[np.ndarray, int], Behaviors]
+    """``make_expert(omega (n,), seed)`` -> the expert conditioned on each ω, as n behaviours."""
+    measure_factor: Callable[[Rollout], np.ndarray]
+    """Measured ω per episode, (n,), from a rollout."""
+    demo_omegas: Callable[[np.ndarray], np.ndarray] | None = None
+    """Optional: maps sampled demo factor targets to the expert's command (identity if None)."""
+    notes: str = ""
+    """Documented decisions (task return, factor definition) shown by ``gsd-bench list``."""
+    extra_metrics: Callable[[Rollout], Mapping[str, float]] | None = field(default=None)
+    """Optional domain-specific metrics over the pool (e.g. success rate)."""
+
+    def normalize_return(self, returns: np.ndarray) -> np.ndarray:
+        lo, hi = self.return_range
+        return (np.asarray(returns, dtype=np.float64) - lo) / (hi - lo)

@@ -10,8 +10,13 @@ and, optionally,
 - ``set_overrides(self, overrides: dict[str, str]) -> None`` — accept ``--set key=value`` options
   (raise ``ValueError`` naming the valid keys for an unknown one);
 - ``config(self) -> dict`` — the effective configuration, stored in the run record;
-- ``save(self, directory: Path) -> None`` / ``load(self, directory: Path, task) -> None`` —
-  checkpointing (``gsd-bench evaluate --checkpoint``);
+- ``save(self, directory: Path) -> None`` / ``load(self, directory: Path, task: Task) -> None`` —
+  the trained model, so ``gsd-bench evaluate --checkpoint`` re-scores without retraining;
+- ``set_context(self, ctx: RunContext) -> None`` — called before ``fit`` with where to keep
+  resumable training checkpoints, whether to resume, where to log TensorBoard scalars and
+  whether to show a progress bar;
+- ``latent_dim: int`` and ``behaviors_for_latents(self, z: np.ndarray) -> Behaviors`` — latent
+  methods, for latent-space maps (one behaviour per row of z, shape (n, latent_dim));
 - ``learns: bool`` class attribute — ``False`` for methods that need no training (oracles).
 
 Methods register under the entry-point group ``gsd_bench.methods`` (see README) or are named on
@@ -21,6 +26,7 @@ the command line as ``package.module:ClassName``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
@@ -86,6 +92,20 @@ class Task:
     imitation method should not use them)."""
     validation_demos: Sequence[Trajectory] = field(default_factory=tuple)
     """Held-out intervals' demos, for offline early stopping only (paper App. D)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunContext:
+    """Run-level services handed to a method before ``fit`` (all optional to use)."""
+
+    checkpoint_dir: Path | None = None
+    """Folder for resumable training state (write atomically; it may be killed at any time)."""
+    resume: bool = False
+    """Continue from the latest training state in ``checkpoint_dir`` if there is one."""
+    tensorboard_dir: Path | None = None
+    """Write TensorBoard scalars here when set."""
+    progress: bool = True
+    """Show a progress bar (env steps/s and main losses)."""
 
 
 @runtime_checkable

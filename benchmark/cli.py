@@ -1,0 +1,186 @@
+"""The ``gsd-bench`` command line.
+
+Subcommands: ``list``, ``generate-demos``, ``evaluate``, ``train-expert`` (here) and ``sweep``,
+``leaderboard``, ``plot`` (each defined next to its implementation through ``add_parser``).
+Bad input exits with code 2 and a message naming the problem and the fix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from gsd_bench.api import TIERS
+from gsd_bench.domains import domain_ids
+from gsd_bench.splits import SPLITS
+
+EXIT_BAD_INPUT = 2
+# Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
+# ``func`` to a callable taking the parsed args and returning an exit code.
+SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.leaderboard", "gsd_bench.plots")
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"--set expects key=value, got {pair!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _input_errors() -> tuple[type[BaseException], ...]:
+    from gsd_bench.demos import DemoFileError
+    from gsd_bench.domains import UnknownDomainError
+    from gsd_bench.plugins import PluginError, UnknownMethodError
+    from gsd_bench.rollout import BehaviorError
+    from gsd_bench.runner import BudgetError, ConfigError, OutputError
+    from gsd_bench.splits import UnknownSplitError
+
+    return (DemoFileError, UnknownDomainError, PluginError, UnknownMethodError, BehaviorError,
+            BudgetError, ConfigError, OutputError, UnknownSplitError, argparse.ArgumentTypeError)
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from gsd_bench.domains import get_domain
+    from gsd_bench.plugins import registered
+
+    console = Console()
+    t = Table(title="domains")
+    for col in ("id", "gymnasium id", "factor ω", "Ω", "horizon", "episodes/behaviour", "notes"):
+        t.add_column(col)
+    for d in domain_ids():
+        try:
+            s = get_domain(d)
+        except ImportError as exc:  # a domain whose optional simulator is not installed
+            t.add_row(d, "", "", "", "", "", f"unavailable: {exc}")
+            continue
+        t.add_row(s.id, s.gym_id, s.factor_name, f"[{s.factor_range[0]:g}, {s.factor_range[1]:g}]",
+                  str(s.horizon), str(s.episodes_per_behavior), s.notes)
+    console.print(t)
+    m = Table(title="methods (entry-point group gsd_bench.methods)")
+    m.add_column("name")
+    m.add_column("target")
+    m.add_column("distribution")
+    for name, ep in registered().items():
+        dist = getattr(ep, "dist", None)
+        m.add_row(name, ep.value, dist.name if dist is not None else "")
+    console.print(m)
+    return 0
+
+
+def cmd_generate_demos(args: argparse.Namespace) -> int:
+    from gsd_bench import demos
+
+    targets = [args.domain] if args.domain else domain_ids()
+    out = Path(args.out) if args.out else demos.default_demos_dir()
+    if args.check:
+        problems = demos.check(targets, out)
+        for p in problems:
+            print(f"MISMATCH {p}", file=sys.stderr)
+        if problems:
+            print("demos differ from what is shipped; regenerate with `gsd-bench generate-demos`", file=sys.stderr)
+            return 1
+        print(f"ok: {', '.join(targets)} demos are bit-identical to {out}")
+        return 0
+    for d in targets:
+        path = demos.write(d, out)
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from gsd_bench.report import print_record
+    from gsd_bench.runner import JobSpec, rescore, run
+
+    command = ["gsd-bench", *sys.argv[1:]]
+    if args.checkpoint:
+        record = rescore(Path(args.checkpoint), Path(args.out), command=command)
+    else:
+        job = JobSpec(method=args.method, domain=args.domain, split=args.split, seed=args.seed,
+                      budget=args.budget, overrides=parse_overrides(args.set))
+        record = run(job, Path(args.out), resume=args.resume,
+                     tensorboard_dir=Path(args.tensorboard) if args.tensorboard else None,
+                     progress=not args.no_progress, command=command)
+    print_record(record)
+    return 0
+
+
+def cmd_train_expert(args: argparse.Namespace) -> int:
+    from gsd_bench.experts import TRAINERS
+
+    if args.domain not in TRAINERS:
+        print(f"gsd-bench: error: no trainable expert for {args.domain!r} (scripted experts need no "
+              f"training); trainable: {', '.join(TRAINERS)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    module, attr = TRAINERS[args.domain].split(":")
+    train = getattr(importlib.import_module(module), attr)
+    path = train(Path(args.out), total_steps=args.steps, seed=args.seed, resume=args.resume)
+    print(f"expert written to {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gsd-bench", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("list", help="domains and methods (plug-ins included)")
+    s.set_defaults(func=cmd_list)
+
+    s = sub.add_parser("generate-demos", help="generate (or --check) the shipped demonstration sets")
+    s.add_argument("--domain", choices=domain_ids(), help="one domain (default: all)")
+    s.add_argument("--out", help="demos folder (default: the repository's demos/)")
+    s.add_argument("--check", action="store_true", help="regenerate into a temp dir and verify bit-identity")
+    s.set_defaults(func=cmd_generate_demos)
+
+    s = sub.add_parser("evaluate", help="train (if the method learns), evaluate, write one record")
+    s.add_argument("--method", help="registered name or package.module:ClassName")
+    s.add_argument("--domain", default="pointmaze", choices=domain_ids())
+    s.add_argument("--split", default="extrapolation", choices=list(SPLITS))
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--budget", default="quick", choices=TIERS)
+    s.add_argument("--out", default="results", help="results folder (default: results)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="method config override (repeatable)")
+    s.add_argument("--checkpoint", help="re-score a saved model folder (…/seed<N>.ckpt) without retraining")
+    s.add_argument("--resume", action="store_true", help="resume an interrupted run from its checkpoint")
+    s.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard scalars to DIR")
+    s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("train-expert", help="train a learned expert (HalfCheetah's SAC)")
+    s.add_argument("--domain", required=True, choices=domain_ids())
+    s.add_argument("--out", default="runs/expert", help="training folder (checkpoints, logs)")
+    s.add_argument("--steps", type=int, default=1_000_000, help="total environment steps")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    s.set_defaults(func=cmd_train_expert)
+
+    for name in SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ImportError:  # a module being developed may not exist yet
+            continue
+        module.add_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "evaluate" and not (args.method or args.checkpoint):
+        parser.error("evaluate needs --method M (see `gsd-bench list`) or --checkpoint PATH")
+    try:
+        return int(args.func(args) or 0)
+    except _input_errors() as exc:
+        print(f"gsd-bench: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,235 @@
+"""One run = one pure job: (method, domain, split, seed, budget, overrides) -> one JSON record.
+
+Layout under the results folder::
+
+    <out>/<domain>/<split>/<method>/seed<seed>.json    the run record (written atomically)
+    <out>/<domain>/<split>/<method>/seed<seed>.ckpt/   job.json, the trained model, training state
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from gsd_bench import demos as demos_mod
+from gsd_bench.api import TIERS, Budget, RunContext, Task, method_config
+from gsd_bench.domains import get_domain
+from gsd_bench.domains.base import DomainSpec
+from gsd_bench.evaluate import evaluate_pool
+from gsd_bench.io import atomic_write_json
+from gsd_bench.plugins import make_method
+from gsd_bench.splits import check_split
+
+SCHEMA_VERSION = 1
+
+
+class BudgetError(ValueError):
+    pass
+
+
+class OutputError(RuntimeError):
+    pass
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def get_budget(spec: DomainSpec, tier: str) -> Budget:
+    if tier not in TIERS:
+        raise BudgetError(f"unknown budget {tier!r}; valid budgets: {', '.join(TIERS)}")
+    return spec.budgets[tier]
+
+
+@dataclass(frozen=True, kw_only=True)
+class JobSpec:
+    """Everything that determines a run's numbers."""
+
+    method: str
+    domain: str = "pointmaze"
+    split: str = "extrapolation"
+    seed: int = 0
+    budget: str = "quick"
+    overrides: dict[str, str] = field(default_factory=dict)
+
+    def key(self) -> str:
+        """A stable hash of the spec (sweeps use it to skip finished runs)."""
+        blob = json.dumps(asdict(self), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def run_dir(self, out: Path) -> Path:
+        return Path(out) / self.domain / self.split / _safe(self.method)
+
+    def record_path(self, out: Path) -> Path:
+        return self.run_dir(out) / f"seed{self.seed}.json"
+
+    def checkpoint_dir(self, out: Path) -> Path:
+        return self.run_dir(out) / f"seed{self.seed}.ckpt"
+
+
+def _safe(name: str) -> str:
+    """Method names like ``pkg.mod:Class`` become folder-safe."""
+    return name.replace(":", "--").replace("/", "_")
+
+
+def validate(job: JobSpec) -> tuple[DomainSpec, Budget]:
+    """Check domain, split and budget before any work; raises with the valid choices."""
+    spec = get_domain(job.domain)
+    check_split(job.split)
+    return spec, get_budget(spec, job.budget)
+
+
+def make_task(spec: DomainSpec, split: str, validation_demos) -> Task:
+    return Task(
+        domain_id=spec.id, split=split, obs_dim=spec.obs_dim, act_dim=spec.act_dim,
+        action_low=spec.action_low.copy(), action_high=spec.action_high.copy(),
+        horizon=spec.horizon, make_env=spec.make_env, validation_demos=tuple(validation_demos),
+    )
+
+
+def check_writable(folder: Path) -> None:
+    """Fail before training, not after, when the results folder cannot be written."""
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe."):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write results to {folder}: {exc.strerror or exc}; choose another --out") from exc
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("gsd-bench", "numpy", "torch", "gymnasium", "scipy", "mujoco", "highway-env",
+                "stable-baselines3", "ray", "pybullet"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def git_commit() -> str | None:
+    repo = Path(__file__).resolve().parent.parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5)
+        if sha.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return sha.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def apply_overrides(method: Any, name: str, overrides: dict[str, str]) -> None:
+    if not overrides:
+        return
+    setter = getattr(method, "set_overrides", None)
+    if not callable(setter):
+        raise ConfigError(f"method {name!r} takes no --set options (it has no set_overrides())")
+    try:
+        setter(dict(overrides))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"method {name!r}: bad --set option: {exc}") from exc
+
+
+def run(
+    job: JobSpec,
+    out: Path,
+    *,
+    resume: bool = False,
+    tensorboard_dir: Path | None = None,
+    progress: bool = True,
+    demos_dir: Path | None = None,
+    command: list[str] | None = None,
+) -> dict[str, Any]:
+    """Train (if the method learns), evaluate, write and return the run record."""
+    spec, budget = validate(job)
+    demo_set = demos_mod.load(job.domain, demos_dir)
+    train_demos, val_demos = demo_set.split(job.split)
+    check_writable(job.run_dir(out))
+    method = make_method(job.method)
+    apply_overrides(method, job.method, job.overrides)
+    task = make_task(spec, job.split, val_demos)
+    ckpt = job.checkpoint_dir(out)
+    set_context = getattr(method, "set_context", None)
+    if callable(set_context):
+        set_context(RunContext(checkpoint_dir=ckpt, resume=resume, tensorboard_dir=tensorboard_dir, progress=progress))
+    t0 = time.perf_counter()
+    method.fit(task, train_demos, budget=budget, seed=job.seed)
+    fit_time = time.perf_counter() - t0
+    saved = _save_model(method, job, ckpt)
+    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command)
+
+
+def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
+    save = getattr(method, "save", None)
+    if not callable(save):
+        return False
+    ckpt.mkdir(parents=True, exist_ok=True)
+    save(ckpt)
+    atomic_write_json(ckpt / "job.json", asdict(job))
+    return True
+
+
+def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
+            command: list[str] | None = None) -> dict[str, Any]:
+    """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining."""
+    checkpoint = Path(checkpoint)
+    job_file = checkpoint / "job.json"
+    if not job_file.exists():
+        raise OutputError(f"{checkpoint} is not a checkpoint folder (no job.json); pass a seed<N>.ckpt folder")
+    job = JobSpec(**json.loads(job_file.read_text()))
+    spec, budget = validate(job)
+    _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
+    check_writable(job.run_dir(out))
+    method = make_method(job.method)
+    apply_overrides(method, job.method, job.overrides)
+    load = getattr(method, "load", None)
+    if not callable(load):
+        raise ConfigError(f"method {job.method!r} cannot load checkpoints (it has no load())")
+    load(checkpoint, make_task(spec, job.split, val_demos))
+    return _score_and_write(job, spec, budget, method, out, 0.0, True, command)
+
+
+def _score_and_write(job, spec, budget, method, out, fit_time, saved, command) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    behaviors = method.behaviors(budget.pool_size, seed=job.seed)
+    result = evaluate_pool(spec, job.split, behaviors, budget.pool_size, seed=job.seed, who=f"method {job.method!r}")
+    eval_time = time.perf_counter() - t0
+    record = {
+        "schema_version": SCHEMA_VERSION,
+        "method": job.method,
+        "domain": job.domain,
+        "split": job.split,
+        "seed": job.seed,
+        "budget": job.budget,
+        "pool_size": budget.pool_size,
+        "episodes_per_behavior": spec.episodes_per_behavior,
+        **result.metrics,
+        "env_steps": int(getattr(method, "env_steps_used", 0)),
+        "wall_time_s": fit_time + eval_time,
+        "fit_time_s": fit_time,
+        "eval_time_s": eval_time,
+        "job_key": job.key(),
+        "overrides": dict(job.overrides),
+        "config": method_config(method),
+        "checkpoint": str(job.checkpoint_dir(out).relative_to(out)) if saved else None,
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "command": command if command is not None else list(sys.argv),
+        "host": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    atomic_write_json(job.record_path(out), record)
+    return record

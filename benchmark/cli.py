@@ -53,20 +53,24 @@ def cmd_list(args: argparse.Namespace) -> int:
 
     console = Console()
     t = Table(title="domains")
-    for col in ("id", "gymnasium id", "factor ω", "Ω", "horizon", "episodes/behaviour", "notes"):
-        t.add_column(col)
+    for col in ("id", "gymnasium id", "factor ω", "Ω", "horizon", "E"):
+        t.add_column(col, no_wrap=col != "factor ω")
+    notes = []
     for d in domain_ids():
         try:
             s = get_domain(d)
         except ImportError as exc:  # a domain whose optional simulator is not installed
-            t.add_row(d, "", "", "", "", "", f"unavailable: {exc}")
+            notes.append(f"{d}: unavailable ({exc})")
             continue
         t.add_row(s.id, s.gym_id, s.factor_name, f"[{s.factor_range[0]:g}, {s.factor_range[1]:g}]",
-                  str(s.horizon), str(s.episodes_per_behavior), s.notes)
+                  str(s.horizon), str(s.episodes_per_behavior))
+        if s.notes:
+            notes.append(f"{s.id}: {s.notes}")
     console.print(t)
+    console.print("E = episodes per behaviour at evaluation", *notes, sep="\n", soft_wrap=True)
     m = Table(title="methods (entry-point group gsd_bench.methods)")
-    m.add_column("name")
-    m.add_column("target")
+    m.add_column("name", no_wrap=True)
+    m.add_column("target", no_wrap=True)
     m.add_column("distribution")
     for name, ep in registered().items():
         dist = getattr(ep, "dist", None)

@@ -1,0 +1,81 @@
+"""Small shared pieces of the online methods: MLPs, seeded sampling, demo tensors.
+
+The paper's building blocks each have their own module: ``ppo`` (policy, GAE, PPO/PPOBC),
+``discriminators`` (D, gradient penalty, conditioned data, conditioned distillation),
+``decoder`` (q(z|s,a), demo-latent inference) and ``constraints`` (Eq. 2 and its multiplier).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from gsd_bench.types import Trajectory
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def mlp(inp: int, hidden: Sequence[int], out: int, activation: str = "tanh") -> nn.Sequential:
+    """A fully connected network ``inp -> hidden... -> out`` (no activation after the last layer)."""
+    act = ACTIVATIONS[activation]
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(inp, width), act()]
+        inp = width
+    layers.append(nn.Linear(inp, out))
+    return nn.Sequential(*layers)
+
+
+def sample_rows(n: int, k: int, gen: torch.Generator) -> torch.Tensor:
+    """k row indices drawn uniformly with replacement from range(n)."""
+    return torch.randint(0, n, (k,), generator=gen)
+
+
+@dataclass(frozen=True)
+class DemoTensors:
+    """The demonstrations as flat transition tensors (observations already normalised).
+
+    obs:      (M, obs_dim) s_t of every demo transition
+    acts:     (M, act_dim) a_t
+    demo:     (M,) int64 index of the demonstration each transition belongs to
+    num_demos: number of demonstrations
+    """
+
+    obs: torch.Tensor
+    acts: torch.Tensor
+    demo: torch.Tensor
+    num_demos: int
+
+    def __post_init__(self) -> None:
+        if not (len(self.obs) == len(self.acts) == len(self.demo)) or len(self.obs) == 0:
+            raise ValueError(f"demo tensors disagree: obs {tuple(self.obs.shape)}, acts {tuple(self.acts.shape)}, "
+                             f"demo {tuple(self.demo.shape)}")
+        if self.num_demos < 1:
+            raise ValueError("need at least one demonstration")
+
+
+def demo_tensors(demos: Sequence[Trajectory], shift: np.ndarray, scale: np.ndarray) -> DemoTensors:
+    """Stack demo transitions (s_t, a_t), t < T, with ``(s - shift) / scale`` observations."""
+    if not demos:
+        raise ValueError("online imitation needs at least one demonstration")
+    obs = np.concatenate([d.obs[:-1] for d in demos]).astype(np.float32)
+    acts = np.concatenate([d.acts for d in demos]).astype(np.float32)
+    demo = np.concatenate([np.full(d.horizon, i) for i, d in enumerate(demos)]).astype(np.int64)
+    return DemoTensors(
+        obs=torch.as_tensor((obs - shift) / scale, dtype=torch.float32),
+        acts=torch.as_tensor(acts), demo=torch.as_tensor(demo), num_demos=len(demos),
+    )
+
+
+def observation_normaliser(demos: Sequence[Trajectory], enabled: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(shift, scale) from the demos' states when ``enabled`` (Table 2 "Observation norm. (w/
+    demos.)"), else the identity."""
+    obs_dim = demos[0].obs.shape[1]
+    if not enabled:
+        return np.zeros(obs_dim, np.float32), np.ones(obs_dim, np.float32)
+    states = np.concatenate([d.obs for d in demos]).astype(np.float64)
+    return states.mean(axis=0).astype(np.float32), (states.std(axis=0) + 1e-6).astype(np.float32)

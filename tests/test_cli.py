@@ -1,0 +1,163 @@
+"""The command line as a user drives it: evaluate, records, bad input."""
+
+import json
+import os
+import shutil
+import stat
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from gsd_bench import demos
+from gsd_bench.cli import main
+from gsd_bench.splits import intervals
+
+RECORD_KEYS = {"method", "domain", "split", "seed", "budget", "pool_size", "recovery_error",
+               "train_recovery_error", "normalized_return", "env_steps", "wall_time_s", "config",
+               "versions", "git_commit", "command"}
+
+
+def _record(out, method, split="extrapolation", seed=0):
+    return json.loads((out / "pointmaze" / split / method / f"seed{seed}.json").read_text())
+
+
+def test_evaluate_bc_writes_a_complete_record(tmp_path, capsys):
+    assert main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]) == 0
+    rec = _record(tmp_path, "bc")
+    assert RECORD_KEYS <= set(rec)
+    assert set(rec["recovery_error"]) == {"average", "worst"}
+    assert list(rec["recovery_error"]["average"]) == ["10", "20", "30", "40", "50"]
+    assert rec["pool_size"] == 100 and rec["budget"] == "smoke"
+    assert "recovery error" in capsys.readouterr().out
+    # A learned model is checkpointed and can be re-scored without retraining to the same numbers.
+    ckpt = tmp_path / "pointmaze/extrapolation/bc/seed0.ckpt"
+    out2 = tmp_path / "rescored"
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--out", str(out2)]) == 0
+    assert _record(out2, "bc")["recovery_error"] == rec["recovery_error"]
+
+
+def test_bc_same_seed_same_numbers(tmp_path):
+    for out in ("a", "b"):
+        main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path / out), "--no-progress"])
+    assert _record(tmp_path / "a", "bc")["recovery_error"] == _record(tmp_path / "b", "bc")["recovery_error"]
+
+
+@pytest.mark.parametrize("split", ["interpolation", "extrapolation"])
+def test_oracle_figures(tmp_path, split):
+    for m in ("oracle-full", "oracle-train"):
+        assert main(["evaluate", "--method", m, "--split", split, "--budget", "paper", "--out", str(tmp_path)]) == 0
+    full, train = _record(tmp_path, "oracle-full", split), _record(tmp_path, "oracle-train", split)
+    assert full["pool_size"] == 1500
+    # oracle-full: near zero (1500 uniform samples over Ω = [−1, 1], K = 50 -> ~ 2 / 50 / 2).
+    assert full["recovery_error"]["average"]["50"] < 0.04
+    # oracle-train: about the distance from each test midpoint to the nearest train interval.
+    iv = intervals((-1.0, 1.0))
+    width = iv[0, 1] - iv[0, 0]
+    assert train["recovery_error"]["average"]["50"] == pytest.approx(width / 2, abs=0.03)
+    assert train["recovery_error"]["worst"]["50"] == pytest.approx(width / 2, abs=0.04)
+    assert train["train_recovery_error"]["average"]["50"] < 0.04
+    assert full["normalized_return"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["evaluate", "--method", "nope", "--budget", "smoke"], "valid methods: bc"),
+        (["evaluate", "--method", "bc", "--domain", "nope"], "invalid choice: 'nope'"),
+        (["evaluate", "--method", "bc", "--split", "sideways"], "invalid choice: 'sideways'"),
+        (["evaluate", "--method", "bc", "--budget", "huge"], "invalid choice: 'huge'"),
+        (["evaluate", "--method", "bc", "--set", "nokey", "--budget", "smoke"], "key=value"),
+        (["evaluate", "--method", "bc", "--set", "wings=2", "--budget", "smoke"], "valid: hidden"),
+        (["evaluate", "--method", "oracle-full", "--set", "a=1"], "takes no --set options"),
+        (["evaluate", "--method", "nomodule.x:Y", "--budget", "smoke"], "cannot import"),
+    ],
+)
+def test_bad_input_exits_2_with_choices(tmp_path, capsys, argv, needle):
+    with pytest.raises(SystemExit) as exc:
+        code = main([*argv, "--out", str(tmp_path)])
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    assert needle in capsys.readouterr().err
+    assert not any(tmp_path.rglob("*.json"))
+
+
+def test_bad_demo_file_exits_2_naming_it(tmp_path, capsys, monkeypatch):
+    d = tmp_path / "demos"
+    shutil.copytree(demos.default_demos_dir(), d)
+    p = d / "pointmaze/demos.npz"
+    p.write_bytes(p.read_bytes()[:-10])
+    monkeypatch.setenv("GSD_BENCH_DEMOS", str(d))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(p) in err and "gsd-bench generate-demos --domain pointmaze" in err
+    assert not out.exists() or not any(out.rglob("*.json"))
+
+
+def test_out_that_is_a_file_is_a_clear_error(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("not a folder")
+    assert main(["evaluate", "--method", "oracle-full", "--budget", "smoke", "--out", str(f)]) == 2
+    assert "cannot write results" in capsys.readouterr().err
+    assert f.read_text() == "not a folder"
+    assert main(["evaluate", "--method", "oracle-full", "--budget", "smoke", "--out", str(f / "sub")]) == 2
+    assert "choose another --out" in capsys.readouterr().err
+
+
+BAD_PLUGIN = textwrap.dedent(
+    """
+    import numpy as np
+
+    class _B:
+        def __init__(self, n, kind):
+            self.n, self.kind = n, kind
+        def reset(self):
+            pass
+        def act(self, obs):
+            if self.kind == "shape":
+                return np.zeros((self.n, 3))
+            return np.full((self.n, 2), np.nan)
+
+    class WrongShape:
+        def fit(self, task, demos, *, budget, seed):
+            pass
+        def behaviors(self, n, *, seed):
+            return _B(n, "shape")
+
+    class NaNActions(WrongShape):
+        def behaviors(self, n, *, seed):
+            return _B(n, "nan")
+    """
+)
+
+
+@pytest.mark.parametrize("cls, needle", [("WrongShape", "shape (100, 3), expected (100, 2)"), ("NaNActions", "NaN")])
+def test_bad_plugin_actions(tmp_path, monkeypatch, capsys, cls, needle):
+    (tmp_path / "badplug.py").write_text(BAD_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--method", f"badplug:{cls}", "--budget", "smoke", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"badplug:{cls}" in err and needle in err
+    assert not any(out.rglob("*.json"))
+    sys.modules.pop("badplug", None)
+
+
+def test_list_shows_domains_and_methods(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "pointmaze" in out and "oracle-train" in out and "gsd_bench/PointMaze-v0" in out
+
+
+def test_generate_demos_check(capsys):
+    assert main(["generate-demos", "--domain", "pointmaze", "--check"]) == 0
+    assert "bit-identical" in capsys.readouterr().out
+
+
+def test_generate_demos_out(tmp_path):
+    assert main(["generate-demos", "--domain", "pointmaze", "--out", str(tmp_path)]) == 0
+    shipped = demos.load("pointmaze")
+    fresh = demos.load("pointmaze", tmp_path)
+    np.testing.assert_array_equal(shipped.obs, fresh.obs)

@@ -1,0 +1,258 @@
+"""``gsd-bench sweep``: grid expansion, local and Ray backends, idempotence, failures, resume, writers."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from gsd_bench import sweep as sw
+from gsd_bench.cli import main
+from gsd_bench.io import atomic_write_json
+from gsd_bench.runner import JobSpec
+
+# Toy methods live in a generated module on sys.path (and PYTHONPATH, for Ray workers), so spawned
+# worker processes can import them by the ``module:Class`` name whatever pytest's import mode is.
+TOYS = textwrap.dedent('''
+    import json, os
+    from pathlib import Path
+
+    import numpy as np
+
+    from gsd_bench.domains.pointmaze import PointMazeExpert
+    from gsd_bench.io import atomic_write_json
+
+
+    class _Base:
+        learns = True
+
+        def fit(self, task, demos, *, budget, seed):
+            pass
+
+        def behaviors(self, n, *, seed):
+            return PointMazeExpert(np.linspace(-1.0, 1.0, n))
+
+
+    class FailingFit(_Base):
+        """fit always raises."""
+
+        def fit(self, task, demos, *, budget, seed):
+            raise RuntimeError(f"boom in fit (seed {seed})")
+
+
+    class DieOnce(_Base):
+        """Checkpoints step 7, then kills its own process the first time; resumes from step 7."""
+
+        def __init__(self):
+            self.resumed_from = None
+
+        def set_context(self, ctx):
+            self.ctx = ctx
+
+        def fit(self, task, demos, *, budget, seed):
+            ckpt = Path(self.ctx.checkpoint_dir)
+            state = ckpt / "state.json"
+            if self.ctx.resume and state.exists():
+                self.resumed_from = json.loads(state.read_text())["step"]
+                return
+            atomic_write_json(state, {"step": 7})
+            if not (ckpt / "died").exists():
+                (ckpt / "died").touch()
+                os._exit(13)
+
+        def config(self):
+            return {"resumed_from": self.resumed_from}
+''')
+TOY_MODULE = "gsd_sweep_toys"
+
+
+@pytest.fixture(scope="module")
+def toys(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("toys")
+    (folder / f"{TOY_MODULE}.py").write_text(TOYS)
+    sys.path.insert(0, str(folder))
+    yield folder
+    sys.path.remove(str(folder))
+
+
+def smoke_jobs(methods, seeds=(0, 1), split="extrapolation"):
+    return sw.expand_grid(list(methods), ["pointmaze"], [split], list(seeds), "smoke")
+
+
+def mtimes(out: Path) -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for p in out.rglob("seed*.json")}
+
+
+# ---------------------------------------------------------------------------------- unit tests
+
+
+def test_parse_and_format_seeds():
+    assert sw.parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert sw.parse_seeds("3,0-1,1") == [0, 1, 3]
+    assert sw.format_seeds([0, 1, 2, 4, 6, 7]) == "0-2,4,6-7"
+    for bad in ("", "a", "4-2", "1-x"):
+        with pytest.raises(Exception, match="--seeds"):
+            sw.parse_seeds(bad)
+
+
+def test_overrides_global_and_scoped():
+    got = sw.parse_overrides(["lr=0.1", "bc:grad_steps=5", "pkg.mod:Cls:hidden=3"], ["bc", "pkg.mod:Cls"])
+    assert got == {"bc": {"lr": "0.1", "grad_steps": "5"}, "pkg.mod:Cls": {"lr": "0.1", "hidden": "3"}}
+    with pytest.raises(Exception, match="not in --methods"):
+        sw.parse_overrides(["gsd:lr=1"], ["bc"])
+
+
+def test_grid_order_and_keys():
+    jobs = sw.expand_grid(["bc", "oracle-full"], ["pointmaze"], ["interpolation", "extrapolation"], [0, 1], "smoke")
+    assert len(jobs) == 8 and len({j.key() for j in jobs}) == 8
+    assert [(j.split, j.method, j.seed) for j in jobs[:3]] == [
+        ("interpolation", "bc", 0), ("interpolation", "bc", 1), ("interpolation", "oracle-full", 0)]
+
+
+def test_cli_rejects_bad_input_before_running(tmp_path, capsys):
+    base = ["sweep", "--domains", "pointmaze", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]
+    assert main([*base, "--methods", "nope"]) == 2
+    assert "unknown method 'nope'" in capsys.readouterr().err
+    assert main([*base, "--methods", "oracle-full", "--set", "lr=1"]) == 2
+    assert "takes no --set options" in capsys.readouterr().err
+    assert main([*base, "--methods", "bc", "--splits", "sideways"]) == 2
+    assert main([*base, "--methods", "bc", "--backend", "local", "--gpus-per-job", "1"]) == 2
+    assert "use --backend ray" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("*.json"))
+
+
+def test_cli_imports_stay_light():
+    code = ("import sys, gsd_bench.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('torch', 'ray', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_lock_keeps_a_second_runner_out(tmp_path):
+    job = JobSpec(method="oracle-full", split="extrapolation", seed=0, budget="smoke")
+    with sw._job_lock(job, tmp_path) as got:
+        assert got
+        assert sw.execute(json.loads(json.dumps(job.__dict__)), str(tmp_path), resume=False, attempt=1)["status"] == sw.BUSY
+    assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.DONE
+    assert sw.is_finished(job, tmp_path)
+
+
+def test_foreign_checkpoint_is_not_resumed(tmp_path):
+    smoke = JobSpec(method="bc", seed=0, budget="smoke")
+    quick = JobSpec(method="bc", seed=0, budget="quick")
+    ckpt = smoke.checkpoint_dir(tmp_path)
+    ckpt.mkdir(parents=True)
+    atomic_write_json(ckpt / "job.json", dict(smoke.__dict__))
+    assert sw.should_resume(smoke, tmp_path)
+    assert not sw.should_resume(quick, tmp_path)  # same path, another job's checkpoint
+
+
+# --------------------------------------------------------------------------- sweeps (local)
+
+
+def test_local_sweep_then_idempotent(tmp_path):
+    jobs = smoke_jobs(["bc", "oracle-train"])
+    first = sw.sweep(jobs, tmp_path, workers=2, progress=False)
+    assert (len(first.done), len(first.skipped), len(first.failed)) == (4, 0, 0)
+    for job in jobs:
+        rec = json.loads(job.record_path(tmp_path).read_text())
+        assert rec["job_key"] == job.key() and rec["budget"] == "smoke"
+        assert rec["command"][:2] == ["gsd-bench", "evaluate"]
+        assert not sw.running_path(job, tmp_path).exists()
+    before = mtimes(tmp_path)
+    second = sw.sweep(jobs, tmp_path, workers=2, progress=False)
+    assert len(second.skipped) == 4 and not second.done and not second.failed
+    assert mtimes(tmp_path) == before
+
+
+def test_failing_job_is_recorded_while_others_finish(tmp_path, toys):
+    jobs = smoke_jobs([f"{TOY_MODULE}:FailingFit", "oracle-full"])
+    summary = sw.sweep(jobs, tmp_path, workers=2, retries=1, progress=False)
+    assert len(summary.done) == 2 and len(summary.failed) == 2
+    for o in summary.failed:
+        failure = json.loads(o.failure_path.read_text())
+        assert failure["job_key"] == o.job.key() and failure["gave_up"] is True
+        assert [a["attempt"] for a in failure["attempts"]] == [1, 2]
+        assert "boom in fit" in failure["attempts"][-1]["traceback"]
+        assert "Traceback" in failure["attempts"][-1]["traceback"]
+        assert not o.job.record_path(tmp_path).exists()
+    assert all(o.job.record_path(tmp_path).exists() for o in summary.done)
+
+
+def test_killed_worker_is_recorded_then_resumed(tmp_path, toys):
+    jobs = smoke_jobs([f"{TOY_MODULE}:DieOnce", "oracle-full"])
+    first = sw.sweep(jobs, tmp_path, workers=2, retries=0, progress=False)
+    assert len(first.failed) == 2 and len(first.done) == 2  # the worker died; the oracle still ran
+    attempt = json.loads(first.failed[0].failure_path.read_text())["attempts"][0]
+    assert attempt["exit_code"] == 13 and "exited with code 13" in attempt["error"]
+    second = sw.sweep(jobs, tmp_path, workers=2, retries=0, progress=False)
+    assert len(second.done) == 2 and len(second.skipped) == 2 and not second.failed
+    for o in second.done:
+        assert o.resumed
+        assert json.loads(o.record_path.read_text())["config"] == {"resumed_from": 7}
+        assert not sw.failed_path(o.job, tmp_path).exists()
+
+
+def test_death_is_retried_with_resume_in_one_sweep(tmp_path, toys):
+    jobs = smoke_jobs([f"{TOY_MODULE}:DieOnce"], seeds=(0,))
+    summary = sw.sweep(jobs, tmp_path, workers=1, retries=1, progress=False)
+    (o,) = summary.done
+    assert o.attempts == 2 and o.resumed
+    assert not sw.failed_path(o.job, tmp_path).exists()
+
+
+# ---------------------------------------------------------------------------- sweeps (ray)
+
+
+def test_ray_backend_sweep_crash_and_idempotence(tmp_path, toys, monkeypatch):
+    ray = pytest.importorskip("ray")  # the test extra installs ray; CI runs this
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": str(toys)}})
+    try:
+        jobs = smoke_jobs(["bc", "oracle-full"]) + smoke_jobs([f"{TOY_MODULE}:DieOnce"], seeds=(0,))
+        first = sw.sweep(jobs, tmp_path, backend="ray", retries=1, progress=False)
+        assert len(first.done) == 5 and not first.failed
+        assert first.workers == 2
+        died = next(o for o in first.done if "DieOnce" in o.job.method)
+        assert died.attempts == 2 and died.resumed
+        before = mtimes(tmp_path)
+        second = sw.sweep(jobs, tmp_path, backend="ray", progress=False)
+        assert len(second.skipped) == 5 and mtimes(tmp_path) == before
+    finally:
+        ray.shutdown()
+
+
+# -------------------------------------------------------------------------- concurrent writes
+
+
+def _writer(out: str, worker: int, n: int) -> None:
+    for i in range(n):
+        payload = {"worker": worker, "i": i, "blob": "x" * 20_000}
+        atomic_write_json(Path(out) / "pointmaze" / "extrapolation" / f"w{worker}" / f"seed{i}.json", payload)
+        atomic_write_json(Path(out) / "shared.json", payload)  # everyone also races on one path
+
+
+def test_concurrent_writers_never_lose_or_corrupt_a_record(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_writer, args=(str(tmp_path), w, 40)) for w in range(6)]
+    for p in procs:
+        p.start()
+    reads = 0
+    while any(p.is_alive() for p in procs):
+        shared = tmp_path / "shared.json"
+        if shared.exists():
+            assert len(json.loads(shared.read_text())["blob"]) == 20_000
+            reads += 1
+    for p in procs:
+        p.join()
+        assert p.exitcode == 0
+    records = list(tmp_path.rglob("seed*.json"))
+    assert len(records) == 6 * 40
+    assert {(r["worker"], r["i"]) for r in map(lambda p: json.loads(p.read_text()), records)} == {
+        (w, i) for w in range(6) for i in range(40)}
+    assert not list(tmp_path.rglob("*.tmp"))

@@ -1,0 +1,63 @@
+"""GSD: Guided Strategy Discovery (paper Algorithm 2) — conditioned distillation + f-relevant diversity.
+
+    3    z^π ~ N(0, I), τ^π with π(·|·, z^π); z^ξ per demo from q (product of Gaussians)
+    4–5  f, g, b exactly as IG+ConDist (D = σ(λ_S [f + g] + b), BCE + GP + distillation penalty)
+    6    δ = f(s,a) · [λ_C ‖s⊕a − s'⊕a'‖ f(s',a') − ‖μ(s,a) − μ(s',a')‖],  a' = greedy π(s', z^π)
+         J^E = E_π[log q(z^π | s, a) + λ · min(δ, ε)]
+    7    q ← ascent on J^E;  λ ← descent on J^E (grows while δ < ε)
+    8    r = softplus(D_logit(s, a, z^π)) + (1 − λ_I) · log q(z^π | s, a)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from gsd_bench.methods.constraints import LagrangeMultiplier, TransitionPairs, constrained_decoder_step
+from gsd_bench.methods.ig_condist import IGConDist, IGConDistConfig
+from gsd_bench.methods.online import PolicyBatch
+
+
+@dataclass(frozen=True, kw_only=True)
+class GSDConfig(IGConDistConfig):
+    """IG+ConDist's hyperparameters plus the task-relevance constraint's."""
+
+    lambda_c: float = 1.0
+    """λ_C: latent distance allowed per unit of ‖s⊕a − s'⊕a'‖ at full relevance (Eq. 2)."""
+    lambda_init: float = 500.0
+    """Initial Lagrange multiplier λ (Table 2)."""
+    lambda_lr: float = 1e-3
+    """Adam learning rate of log λ (Table 1)."""
+    slack: float = 1e-6
+    """Constraint slack ε in min(δ, ε) (Table 1)."""
+
+
+class GSD(IGConDist):
+    """Guided Strategy Discovery."""
+
+    Config = GSDConfig
+    method_id = "gsd"
+
+    def build_models(self, sa_dim: int) -> None:
+        super().build_models(sa_dim)
+        self.register("multiplier", LagrangeMultiplier(self.cfg.lambda_init), self.cfg.lambda_lr)
+
+    @torch.no_grad()
+    def transition_pairs(self, batch: PolicyBatch) -> TransitionPairs:
+        """⟨s, a⟩ → ⟨s', a'⟩ for every policy step, a' the greedy action at (s', z^π)."""
+        a_next = self.nets["policy"].mean(torch.cat([batch.next_obs, batch.z], dim=-1))
+        sa_next = torch.cat([batch.next_obs, a_next], dim=-1)
+        f = self.nets["disc"].task_relevance
+        return TransitionPairs(sa=batch.sa, sa_next=sa_next, z=batch.z, f=f(batch.sa), f_next=f(sa_next),
+                               pair_distance=torch.linalg.vector_norm(batch.sa - sa_next, dim=-1))
+
+    def update_decoder(self, batch: PolicyBatch) -> dict[str, float]:
+        cfg, metrics = self.cfg, {}
+        pairs = self.transition_pairs(batch)
+        for _ in range(cfg.dec_steps):
+            metrics = constrained_decoder_step(
+                self.nets["decoder"], self.opts["decoder"], self.nets["multiplier"], self.opts["multiplier"], pairs,
+                lambda_c=cfg.lambda_c, slack=cfg.slack, batch=cfg.dec_batch, gen=self.gen,
+                grad_clip=cfg.dec_grad_clip)
+        return metrics

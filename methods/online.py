@@ -1,0 +1,417 @@
+"""The shared online-imitation loop: PPO plus two hooks (paper Algorithm 2).
+
+One iteration::
+
+    rollout   z^π ~ N(0, I) per env copy; one episode per copy with π(·|·, z^π)     (line 3)
+    infer     z^ξ per demonstration from the decoder (product of Gaussians)         (line 3)
+    hook 1    update_discriminator(batch)                                          (lines 4–5)
+    hook 2    update_decoder(batch)                                                (lines 6–7)
+    rewards   r = softplus(D_logit(s, a[, z^π])) + (1 − λ_I) · clip(log q(z^π|s,a)) (line 8)
+    update    GAE, then PPO or PPOBC on (s, z^π)                                   (line 8)
+
+A method subclasses ``OnlineImitation`` and supplies ``build_models`` and the two hooks; the loop,
+the Method API (fit / behaviors / save / load / checkpoints / logging) live here once.
+
+Why (1 − λ_I): the paper's tables list λ_I = 0.7 … 0.99, but in the authors' code the decoder
+reward's weight is 1 − c with c that number (DESIGN §4); ``lambda_i`` here is the table's number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from gsd_bench.api import Behaviors, Budget, RunContext, Task
+from gsd_bench.io import atomic_write_bytes, atomic_write_json
+from gsd_bench.methods import configs
+from gsd_bench.methods.blocks import demo_tensors, mlp, observation_normaliser
+from gsd_bench.methods.decoder import GaussianDecoder, decoder_step, infer_demo_latents
+from gsd_bench.methods.discriminators import imitation_reward
+from gsd_bench.methods.ppo import (GaussianPolicy, PPOConfig, Rollout, bc_warmstart, bc_weight, collect_rollout,
+                                   gae, make_optimizer, ppo_update)
+from gsd_bench.types import Trajectory
+
+TRAIN_STATE = "train_state.pt"
+MODEL_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+
+
+@dataclass(frozen=True, kw_only=True)
+class OnlineConfig(PPOConfig):
+    """Hyperparameters shared by the InfoGAIL family (paper Tables 1–2)."""
+
+    lambda_i: float = 0.9
+    """The tables' λ_I ∈ [0, 1]; the decoder reward's weight is 1 − λ_I (DESIGN §4)."""
+    latent_dim: int = 2
+    """Dimension of the latent z (prior N(0, I))."""
+    disc_lr: float = 1e-3
+    """Adam learning rate of the discriminator (f, g, b for ConDist)."""
+    disc_steps: int = 5
+    """Discriminator gradient steps per iteration."""
+    disc_batch: int = 256
+    """Expert (and policy) samples per discriminator step."""
+    gp_weight: float = 0.1
+    """Two-sided gradient-penalty weight of the discriminator."""
+    dec_hidden: tuple[int, ...] = (100, 256)
+    """Hidden widths of the decoder q (ReLU)."""
+    dec_lr: float = 1e-3
+    """Adam learning rate of the decoder (Table 2)."""
+    dec_steps: int = 5
+    """Decoder gradient steps per iteration."""
+    dec_batch: int = 256
+    """Policy samples per decoder step."""
+    dec_grad_clip: float | None = None
+    """Decoder gradient-norm clip; None = ∞ (Table 2)."""
+    dec_reward_low: float | None = None
+    """Lower clip of log q in the reward; None = −∞ (Table 2 "Dec. rewards clip")."""
+    dec_reward_high: float | None = None
+    """Upper clip of log q in the reward; None = +∞."""
+    obs_norm: bool = False
+    """Standardise observations with the demos' statistics (Table 2 "Observation norm.")."""
+    checkpoint_every: int = 10
+    """Iterations between resumable training checkpoints (when a checkpoint folder is given)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.lambda_i <= 1.0:
+            raise ValueError(f"lambda_i must be in [0, 1], got {self.lambda_i}")
+        for name in ("latent_dim", "disc_steps", "dec_steps", "ppo_epochs", "minibatch_size", "disc_batch",
+                     "dec_batch", "update_interval", "checkpoint_every"):
+            if getattr(self, name) < (0 if name.endswith("steps") else 1):
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class PolicyBatch:
+    """One iteration's policy samples, flat over (T, N) in time-major order (M = T · N rows).
+
+    sa:           (M, obs_dim + act_dim) s ⊕ a (normalised s, applied a)
+    z:            (M, latent_dim) z^π of the episode
+    x:            (M, obs_dim + latent_dim) policy inputs s ⊕ z
+    raw:          (M, act_dim) the sampled (unclipped) actions
+    next_obs:     (M, obs_dim) s'
+    demo_latents: (num_demos, latent_dim) z^ξ inferred before this iteration's updates
+    progress:     fraction of the budget spent before this iteration
+    """
+
+    sa: torch.Tensor
+    z: torch.Tensor
+    x: torch.Tensor
+    raw: torch.Tensor
+    next_obs: torch.Tensor
+    demo_latents: torch.Tensor
+    progress: float
+
+
+class LatentPolicyBehaviors:
+    """n behaviours, one fixed latent each, acting greedily (the policy's mean)."""
+
+    def __init__(self, policy: GaussianPolicy, z: np.ndarray, shift: torch.Tensor, scale: torch.Tensor) -> None:
+        self.policy, self.shift, self.scale = policy, shift, scale
+        self.z = torch.as_tensor(np.asarray(z, dtype=np.float32))
+
+    def reset(self) -> None:
+        """The latent stays fixed across episodes; the policy is memoryless."""
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        s = (torch.as_tensor(np.asarray(obs, dtype=np.float32)) - self.shift) / self.scale
+        return self.policy.mean(torch.cat([s, self.z], dim=-1)).numpy()
+
+
+class OnlineImitation:
+    """Base of IG, IG+Lipz, IG+Con, IG+ConDist, IG+ConDist+Lipz and GSD."""
+
+    Config: ClassVar[type[OnlineConfig]] = OnlineConfig
+    method_id: ClassVar[str] = "online"
+    conditioned: ClassVar[bool] = False
+    """Whether the discriminator sees z (its input is s⊕a⊕z instead of s⊕a)."""
+    latent_dim = 2
+    iteration_hook: ClassVar[Callable[["OnlineImitation", int], None] | None] = None
+    """Instrumentation seam called after every iteration (tests inject interruptions here)."""
+
+    def __init__(self) -> None:
+        self._overrides: dict[str, Any] = {}
+        self.cfg: OnlineConfig = self.Config()
+        self.preset: str | None = None
+        self.ctx = RunContext(progress=False)
+        self.env_steps_used = 0
+        self.nets: dict[str, nn.Module] = {}
+        self.opts: dict[str, torch.optim.Optimizer] = {}
+
+    # ----------------------------------------------------------------- hooks (Algorithm 2)
+    def build_models(self, sa_dim: int) -> None:
+        """Create ``self.disc`` and ``self.decoder`` (and their optimisers) with ``self.register``."""
+        raise NotImplementedError
+
+    def update_discriminator(self, batch: PolicyBatch) -> dict[str, float]:
+        """Algorithm 2 lines 4–5."""
+        raise NotImplementedError
+
+    def update_decoder(self, batch: PolicyBatch) -> dict[str, float]:
+        """Algorithm 2 lines 6–7 without a constraint: maximise E_π[log q(z^π | s, a)]."""
+        cfg, metrics = self.cfg, {}
+        for _ in range(cfg.dec_steps):
+            metrics = decoder_step(self.nets["decoder"], self.opts["decoder"], batch.sa, batch.z,
+                                   batch=cfg.dec_batch, gen=self.gen, grad_clip=cfg.dec_grad_clip)
+        return metrics
+
+    def lipschitz_scale(self) -> float | None:
+        """λ_C for a spectral-normalised decoder (the Lipz variants); None: unconstrained."""
+        return None
+
+    # ----------------------------------------------------------------- shared pieces
+    def register(self, name: str, module: nn.Module, lr: float | None = None) -> nn.Module:
+        """Keep ``module`` (and an Adam optimiser over it when ``lr`` is given) for saving."""
+        self.nets[name] = module
+        if lr is not None:
+            self.opts[name] = torch.optim.Adam(module.parameters(), lr=lr)
+        return module
+
+    def make_decoder(self, sa_dim: int) -> GaussianDecoder:
+        cfg = self.cfg
+        dec = GaussianDecoder(sa_dim, cfg.latent_dim, cfg.dec_hidden, lipschitz_scale=self.lipschitz_scale())
+        return self.register("decoder", dec, cfg.dec_lr)
+
+    def disc_input(self, sa: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        return torch.cat([sa, z], dim=-1) if self.conditioned else sa
+
+    @torch.no_grad()
+    def rewards(self, batch: PolicyBatch) -> torch.Tensor:
+        """Algorithm 2 line 8: softplus(D_logit) + (1 − λ_I) · clip(log q(z^π | s, a)), flat (M,)."""
+        imitation = imitation_reward(self.nets["disc"](self.disc_input(batch.sa, batch.z)))
+        log_q = self.nets["decoder"].log_prob(batch.z, batch.sa)
+        if self.cfg.dec_reward_low is not None or self.cfg.dec_reward_high is not None:
+            log_q = torch.clamp(log_q, min=self.cfg.dec_reward_low, max=self.cfg.dec_reward_high)
+        self._reward_stats = (float(imitation.mean()), float(log_q.mean()))
+        return imitation + (1.0 - self.cfg.lambda_i) * log_q
+
+    # ----------------------------------------------------------------- Method API
+    def set_overrides(self, overrides: dict[str, str]) -> None:
+        typed = configs.typed_values(self.Config, dict(overrides), where=f"--set for {self.method_id}")
+        self.Config(**{**self._overrides, **typed})  # validate now, not at fit time
+        self._overrides.update(typed)
+        self.cfg = self.Config(**self._overrides)
+
+    def config(self) -> dict:
+        return {"method": self.method_id, "preset": self.preset, **dataclasses.asdict(self.cfg)}
+
+    def set_context(self, ctx: RunContext) -> None:
+        self.ctx = ctx
+
+    def fit(self, task: Task, demos: Sequence[Trajectory], *, budget: Budget, seed: int) -> None:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # the learner is small; the simulator gets the cores (DESIGN §5)
+        try:
+            self._fit(task, demos, budget, seed)
+        finally:
+            torch.set_num_threads(threads)
+
+    def behaviors(self, n: int, *, seed: int) -> Behaviors:
+        z = np.random.default_rng(seed).standard_normal((n, self.cfg.latent_dim))
+        return self.behaviors_for_latents(z)
+
+    def behaviors_for_latents(self, z: np.ndarray) -> Behaviors:
+        if "policy" not in self.nets:
+            raise RuntimeError(f"{self.method_id}: call fit() or load() before behaviors()")
+        z = np.asarray(z, dtype=np.float32)
+        if z.ndim != 2 or z.shape[1] != self.cfg.latent_dim:
+            raise ValueError(f"latents must have shape (n, {self.cfg.latent_dim}), got {z.shape}")
+        return LatentPolicyBehaviors(self.nets["policy"], z, self.shift, self.scale)
+
+    def save(self, directory: Path) -> None:
+        from safetensors.torch import save
+
+        tensors = {f"{name}.{k}": v.detach().contiguous().clone() for name, net in self.nets.items()
+                   for k, v in net.state_dict().items()}
+        tensors["obs_shift"], tensors["obs_scale"] = self.shift.clone(), self.scale.clone()
+        atomic_write_bytes(Path(directory) / MODEL_FILE, save(tensors))
+        atomic_write_json(Path(directory) / CONFIG_FILE, self.config())
+
+    def load(self, directory: Path, task: Task) -> None:
+        from safetensors.torch import load
+
+        saved = json.loads((Path(directory) / CONFIG_FILE).read_text())
+        self.preset = saved.pop("preset", None)
+        saved.pop("method", None)
+        self.cfg = self.Config(**configs.typed_values(self.Config, saved, where=f"{directory / CONFIG_FILE}"))
+        tensors = load((Path(directory) / MODEL_FILE).read_bytes())
+        self._build(task)
+        for name, net in self.nets.items():
+            prefix = f"{name}."
+            net.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
+        self.shift, self.scale = tensors["obs_shift"], tensors["obs_scale"]
+
+    # ----------------------------------------------------------------- training
+    def _build(self, task: Task) -> None:
+        cfg = self.cfg
+        self.nets, self.opts = {}, {}
+        self.low = torch.as_tensor(task.action_low, dtype=torch.float32)
+        self.high = torch.as_tensor(task.action_high, dtype=torch.float32)
+        inp = task.obs_dim + cfg.latent_dim
+        policy = GaussianPolicy(inp, task.act_dim, cfg.hidden, task.action_low, task.action_high, cfg.init_log_std)
+        value = mlp(inp, cfg.hidden, 1, "tanh")
+        self.register("policy", policy)
+        self.register("value", value)
+        self.opts["ppo"] = make_optimizer(policy, value, cfg)
+        self.build_models(task.obs_dim + task.act_dim)
+
+    def _fit(self, task: Task, demos: Sequence[Trajectory], budget: Budget, seed: int) -> None:
+        self.preset, preset = configs.preset_values(self.Config, self.method_id, task.domain_id, task.split)
+        self.cfg = self.Config(**{**preset, **self._overrides})
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self._build(task)
+        shift, scale = observation_normaliser(demos, self.cfg.obs_norm)
+        self.shift, self.scale = torch.as_tensor(shift), torch.as_tensor(scale)
+        self.demo = demo_tensors(demos, shift, scale)
+        horizon = task.horizon
+        num_envs = max(1, self.cfg.update_interval // horizon)
+        if budget.env_steps < num_envs * horizon:
+            num_envs = max(1, budget.env_steps // horizon)
+        iterations = max(1, budget.env_steps // (num_envs * horizon))
+        self.gen = gen = torch.Generator().manual_seed(seed)
+        start = self._resume(gen) if self.ctx.resume else None
+        if start is None:
+            start = 0
+            self._warm_start(gen)
+        env = task.make_env(num_envs, seed)
+        buf = Rollout.empty(horizon, num_envs, task.obs_dim, task.act_dim, self.cfg.latent_dim)
+        reporter = _Reporter(self.ctx, total=iterations * num_envs * horizon, start=start * num_envs * horizon)
+        try:
+            for it in range(start, iterations):
+                t0 = time.perf_counter()
+                env_seed = int(np.random.SeedSequence([seed, it]).generate_state(1)[0])
+                metrics = self._iteration(env, buf, gen, env_seed, progress=it / iterations)
+                metrics["charts/env_steps_per_s"] = num_envs * horizon / (time.perf_counter() - t0)
+                reporter.update((it + 1) * num_envs * horizon, metrics)
+                if self.ctx.checkpoint_dir is not None and ((it + 1) % self.cfg.checkpoint_every == 0
+                                                            or it + 1 == iterations):
+                    self._save_state(it + 1, gen)
+                if type(self).iteration_hook is not None:
+                    type(self).iteration_hook(self, it + 1)
+        finally:
+            reporter.close()
+        self.env_steps_used = iterations * num_envs * horizon
+
+    def _warm_start(self, gen: torch.Generator) -> None:
+        """BC warm start on demo (s, z) with one prior latent per demonstration: the decoder is
+        untrained, so inferred latents would carry no information yet."""
+        cfg = self.cfg
+        if cfg.bc_warmstart_steps <= 0:
+            return
+        z = torch.randn(self.demo.num_demos, cfg.latent_dim, generator=gen)
+        x = torch.cat([self.demo.obs, z[self.demo.demo]], dim=-1)
+        self.bc_warmstart_mse = bc_warmstart(self.nets["policy"], x, self.demo.acts, steps=cfg.bc_warmstart_steps,
+                                             lr=cfg.bc_warmstart_lr, minibatch=cfg.minibatch_size, gen=gen)
+
+    def _iteration(self, env, buf: Rollout, gen: torch.Generator, env_seed: int, progress: float) -> dict[str, float]:
+        cfg = self.cfg
+        policy, value = self.nets["policy"], self.nets["value"]
+        # --- rollout (line 3): z^π ~ N(0, I), one episode per copy
+        buf.z.copy_(torch.randn(buf.num_envs, cfg.latent_dim, generator=gen))
+        collect_rollout(env, policy, buf, seed=env_seed, shift=self.shift, scale=self.scale,
+                        low=self.low, high=self.high, gen=gen)
+        batch = self._policy_batch(buf, progress)
+        # --- the two hooks (lines 4–7)
+        metrics = self.update_discriminator(batch)
+        metrics |= self.update_decoder(batch)
+        # --- rewards from the updated D and q, then GAE (horizon end = terminal, see ppo.py)
+        T, N = buf.horizon, buf.num_envs
+        rewards = self.rewards(batch).reshape(T, N)
+        with torch.no_grad():
+            values = value(batch.x).reshape(T, N)
+        adv, ret = gae(rewards, values, cfg.gamma, cfg.gae_lambda)
+        # --- policy update: PPO, plus the BC term on (s, z^ξ, a) for PPOBC
+        w = bc_weight(cfg, progress)
+        bc = None
+        if w > 0:
+            bc = (torch.cat([self.demo.obs, batch.demo_latents[self.demo.demo]], dim=-1), self.demo.acts, w)
+        metrics |= ppo_update(policy, value, self.opts["ppo"], x=batch.x, raw=batch.raw, advantages=adv.reshape(-1),
+                              returns=ret.reshape(-1), cfg=cfg, gen=gen, bc=bc)
+        metrics["charts/reward_imitation"], metrics["charts/log_q"] = self._reward_stats
+        metrics["charts/bc_weight"] = w
+        return metrics
+
+    def _policy_batch(self, buf: Rollout, progress: float) -> PolicyBatch:
+        T, N = buf.horizon, buf.num_envs
+        sa = torch.cat([buf.obs[:-1], buf.acts], dim=-1).reshape(T * N, -1)
+        z = buf.z.expand(T, -1, -1).reshape(T * N, -1)
+        return PolicyBatch(
+            sa=sa, z=z, x=buf.policy_inputs().reshape(T * N, -1), raw=buf.raw.reshape(T * N, -1),
+            next_obs=buf.obs[1:].reshape(T * N, -1), demo_latents=infer_demo_latents(self.nets["decoder"], self.demo),
+            progress=progress,
+        )
+
+    # ----------------------------------------------------------------- resumable state
+    def _state_path(self) -> Path:
+        return Path(self.ctx.checkpoint_dir) / TRAIN_STATE
+
+    def _save_state(self, iteration: int, gen: torch.Generator) -> None:
+        state = {
+            "iteration": iteration,
+            "config": json.dumps(self.config(), sort_keys=True),
+            "nets": {k: v.state_dict() for k, v in self.nets.items()},
+            "opts": {k: v.state_dict() for k, v in self.opts.items()},
+            "generator": gen.get_state(),
+        }
+        buf = io.BytesIO()
+        torch.save(state, buf)
+        atomic_write_bytes(self._state_path(), buf.getvalue())
+
+    def _resume(self, gen: torch.Generator) -> int | None:
+        """Load the latest training state; returns the iteration to continue from (None: none)."""
+        if self.ctx.checkpoint_dir is None or not self._state_path().exists():
+            return None
+        state = torch.load(self._state_path(), weights_only=True)
+        if state["config"] != json.dumps(self.config(), sort_keys=True):
+            raise ValueError(f"{self._state_path()} was written with a different config; "
+                             "remove it or run with the same options")
+        for k, net in self.nets.items():
+            net.load_state_dict(state["nets"][k])
+        for k, opt in self.opts.items():
+            opt.load_state_dict(state["opts"][k])
+        gen.set_state(state["generator"])
+        return int(state["iteration"])
+
+
+class _Reporter:
+    """Progress bar (rich) and TensorBoard scalars, each only when the run context asks."""
+
+    def __init__(self, ctx: RunContext, *, total: int, start: int) -> None:
+        self.writer = self.progress = None
+        if ctx.tensorboard_dir is not None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(log_dir=str(ctx.tensorboard_dir), purge_step=start or None)
+        if ctx.progress:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.progress = Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+                                     TextColumn("{task.fields[rate]:,.0f} steps/s"), TimeRemainingColumn(),
+                                     TextColumn("{task.fields[info]}"))
+            self.progress.start()
+            self.task = self.progress.add_task("train", total=total, completed=start, rate=0.0, info="")
+
+    def update(self, steps: int, metrics: dict[str, float]) -> None:
+        if self.writer is not None:
+            for k, v in metrics.items():
+                self.writer.add_scalar(k, v, steps)
+        if self.progress is not None:
+            info = " ".join(f"{k.split('/')[-1]}={metrics[k]:.3g}" for k in
+                            ("losses/discriminator", "losses/decoder_log_q", "losses/policy") if k in metrics)
+            self.progress.update(self.task, completed=steps, rate=metrics["charts/env_steps_per_s"], info=info)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        if self.progress is not None:
+            self.progress.stop()

@@ -1,0 +1,431 @@
+"""``gsd-bench plot``: the paper's figures from run records and checkpoints (matplotlib, Agg, PNG).
+
+- ``plot recovery``  recovery error vs K with standard-error bands, one panel per
+  (domain, split) × (average, worst) — paper Fig. 4 (the paper's numbers dashed where it has them);
+- ``plot tradeoff``  recovery error at one K vs normalised return, with error bars — Fig. 5;
+- ``plot latent``    a latent method's latent space coloured by the factor each latent produces,
+  white where the task fails — Fig. 6 / Fig. 2 top;
+- ``plot pointmaze`` Fig. 2 for any latent method: the latent map on top, ~50 rolled-out paths
+  coloured by their latent (hue = angle, saturation = radius) with the demos, start and goal below.
+
+Figures of records use only what is in the records; latent figures load a checkpoint folder
+(``…/seed<N>.ckpt``) and roll its behaviours out with the protocol's evaluator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+KS = (10, 20, 30, 40, 50)
+REFERENCE_STYLE = {"oracle-full": dict(color="0.2", linestyle=":"), "oracle-train": dict(color="0.55", linestyle=":")}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    from gsd_bench.io import atomic_write_bytes
+
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    _pyplot().close(fig)
+    atomic_write_bytes(Path(path), buf.getvalue())
+    return Path(path)
+
+
+# ----------------------------------------------------------------------------- record figures
+
+
+def _select_tier(records: list[dict[str, Any]], budget: str | None) -> tuple[list[dict[str, Any]], str]:
+    from gsd_bench.runner import ConfigError
+
+    tiers = sorted({r["budget"] for r in records})
+    if budget is None:
+        if len(tiers) != 1:
+            raise ConfigError(f"records of several budget tiers ({', '.join(tiers)}); pick one with --budget")
+        budget = tiers[0]
+    chosen = [r for r in records if r["budget"] == budget]
+    if not chosen:
+        raise ConfigError(f"no records of budget tier {budget!r} (found: {', '.join(tiers) or 'none'})")
+    return chosen, budget
+
+
+def _methods(records: list[dict[str, Any]]) -> list[str]:
+    from gsd_bench.leaderboard import REFERENCE_ROWS
+
+    names = sorted({r["method"] for r in records})
+    return [m for m in REFERENCE_ROWS if m in names] + [m for m in names if m not in REFERENCE_ROWS]
+
+
+def _colors(methods: list[str]) -> dict[str, Any]:
+    plt = _pyplot()
+    cycle = plt.get_cmap("tab10")
+    others = [m for m in methods if m not in REFERENCE_STYLE]
+    out = {m: dict(REFERENCE_STYLE[m]) for m in methods if m in REFERENCE_STYLE}
+    out.update({m: dict(color=cycle(i % 10), linestyle="-") for i, m in enumerate(others)})
+    return out
+
+
+def _cells(records: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in records:
+        cells[(r["domain"], r["split"])].append(r)
+    return dict(sorted(cells.items()))
+
+
+def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | None = None,
+                  key: str = "recovery_error", paper: dict | None = None) -> Path:
+    """Recovery error vs K, mean ± s.e. band over seeds per method; one row per (domain, split)."""
+    from gsd_bench.leaderboard import mean_se
+
+    records, budget = _select_tier(records, budget)
+    plt = _pyplot()
+    cells = _cells(records)
+    methods = _methods(records)
+    style = _colors(methods)
+    fig, axes = plt.subplots(len(cells), 2, figsize=(9, 3.2 * len(cells)), squeeze=False)
+    for row, ((domain, split), recs) in enumerate(cells.items()):
+        for col, stat in enumerate(("average", "worst")):
+            ax = axes[row, col]
+            for m in methods:
+                mine = [r for r in recs if r["method"] == m]
+                if not mine:
+                    continue
+                stats = [mean_se(r[key][stat][str(k)] for r in mine) for k in KS]
+                mean = np.array([s[0] for s in stats])
+                se = np.array([s[1] or 0.0 for s in stats])
+                ax.plot(KS, mean, marker="o", ms=3, label=f"{m} (n={len(mine)})", **style[m])
+                ax.fill_between(KS, mean - se, mean + se, color=style[m]["color"], alpha=0.2, lw=0)
+                cell = [(paper or {}).get((domain, split, stat, m, k)) for k in KS] if key == "recovery_error" else []
+                if cell and all(c is not None for c in cell):
+                    ax.plot(KS, [c[0] for c in cell], color=style[m]["color"], linestyle="--", alpha=0.7,
+                            marker="x", ms=3, label=f"{m} (paper)")
+            where = "test" if key == "recovery_error" else "train"
+            ax.set_title(f"{domain} / {split} — {stat} ({where} midpoints)", fontsize=9)
+            ax.set_xlabel("K (behaviours searched)")
+            ax.set_ylabel("recovery error")
+            ax.set_xticks(KS)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.suptitle(f"Recovery error vs K — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
+    return _save(fig, out)
+
+
+def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | None = None, k: int = 50,
+                  stat: str = "average") -> Path:
+    """Recovery error at K vs normalised return (mean ± s.e. both ways); one panel per (domain, split)."""
+    from gsd_bench.leaderboard import mean_se
+
+    if k not in KS:
+        from gsd_bench.runner import ConfigError
+
+        raise ConfigError(f"--k must be one of {', '.join(map(str, KS))}, got {k}")
+    records, budget = _select_tier(records, budget)
+    plt = _pyplot()
+    cells = _cells(records)
+    methods = _methods(records)
+    style = _colors(methods)
+    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells), 4), squeeze=False)
+    for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
+        for m in methods:
+            mine = [r for r in recs if r["method"] == m]
+            if not mine:
+                continue
+            x, xe, _ = mean_se(r["normalized_return"] for r in mine)
+            y, ye, _ = mean_se(r["recovery_error"][stat][str(k)] for r in mine)
+            ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
+                        label=m)
+            ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        ax.set_title(f"{domain} / {split}", fontsize=9)
+        ax.set_xlabel("normalised return (higher is better)")
+        ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Recovery vs task performance — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
+    return _save(fig, out)
+
+
+# ---------------------------------------------------------------------------- latent figures
+
+
+@dataclass
+class LoadedModel:
+    method: Any
+    job: Any
+    """The ``JobSpec`` the checkpoint was trained by."""
+    spec: Any
+    """The domain's ``DomainSpec``."""
+    task: Any
+
+
+def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> LoadedModel:
+    """Rebuild a trained method from ``…/seed<N>.ckpt`` (its ``job.json``, overrides and ``load``)."""
+    from gsd_bench import demos as demos_mod
+    from gsd_bench.plugins import make_method
+    from gsd_bench.runner import ConfigError, JobSpec, OutputError, apply_overrides, make_task, validate
+
+    checkpoint = Path(checkpoint)
+    job_file = checkpoint / "job.json"
+    if not job_file.exists():
+        raise OutputError(f"{checkpoint} is not a checkpoint folder (no job.json); pass a seed<N>.ckpt folder")
+    job = JobSpec(**json.loads(job_file.read_text()))
+    spec, _ = validate(job)
+    _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
+    method = make_method(job.method)
+    apply_overrides(method, job.method, job.overrides)
+    load = getattr(method, "load", None)
+    if not callable(load):
+        raise ConfigError(f"method {job.method!r} cannot load checkpoints (it has no load())")
+    task = make_task(spec, job.split, val_demos)
+    load(checkpoint, task)
+    return LoadedModel(method=method, job=job, spec=spec, task=task)
+
+
+def _latent_dim(model: LoadedModel) -> int:
+    from gsd_bench.runner import ConfigError
+
+    m = model.method
+    if not callable(getattr(m, "behaviors_for_latents", None)):
+        raise ConfigError(f"method {model.job.method!r} has no behaviors_for_latents(z); latent plots need a "
+                          "latent method (latent_dim and behaviors_for_latents, see the method API)")
+    dim = int(getattr(m, "latent_dim", 2))
+    if dim < 2:
+        raise ConfigError(f"method {model.job.method!r} has latent_dim {dim}; latent maps need at least 2")
+    return dim
+
+
+def latent_grid(model: LoadedModel, *, extent: float = 3.0, resolution: int = 51,
+                seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Factor and normalised return of the behaviour at each latent of a resolution² grid over
+    [−extent, extent]² (latent dims beyond the first two held at 0). Returns (axis, factor, return),
+    the maps with shape (resolution, resolution) indexed [z1, z0]."""
+    from gsd_bench.evaluate import rollout_pool
+
+    dim = _latent_dim(model)
+    axis = np.linspace(-extent, extent, resolution)
+    z0, z1 = np.meshgrid(axis, axis)
+    z = np.zeros((resolution * resolution, dim), dtype=np.float32)
+    z[:, 0], z[:, 1] = z0.ravel(), z1.ravel()
+    behaviors = model.method.behaviors_for_latents(z)
+    factors, returns, _ = rollout_pool(model.spec, behaviors, len(z), seed=seed, who=f"method {model.job.method!r}")
+    return axis, factors.reshape(resolution, resolution), returns.reshape(resolution, resolution)
+
+
+COLOR_RADIUS = 2.0
+"""Latent radius at full saturation (≈ 86 % of N(0, I) samples in 2-d lie inside it)."""
+
+
+def latent_colors(z: np.ndarray, radius: float = COLOR_RADIUS) -> np.ndarray:
+    """A 2-d colour wheel: hue = angle of (z0, z1), saturation = radius / ``radius`` (clipped)."""
+    from matplotlib.colors import hsv_to_rgb
+
+    z = np.asarray(z, dtype=np.float64)
+    hue = (np.arctan2(z[:, 1], z[:, 0]) / (2 * np.pi)) % 1.0
+    sat = np.clip(np.hypot(z[:, 0], z[:, 1]) / radius, 0.0, 1.0)
+    return hsv_to_rgb(np.stack([hue, sat, np.full_like(hue, 0.9)], axis=1))
+
+
+def _draw_latent_map(fig, ax, model: LoadedModel, axis, factors, returns, min_return: float) -> None:
+    plt = _pyplot()
+    cmap = plt.get_cmap("viridis").with_extremes(bad="white")
+    lo, hi = model.spec.factor_range
+    shown = np.ma.masked_where(returns < min_return, factors)
+    ext = (axis[0], axis[-1], axis[0], axis[-1])
+    im = ax.imshow(shown, origin="lower", extent=ext, cmap=cmap, vmin=lo, vmax=hi, interpolation="nearest")
+    fig.colorbar(im, ax=ax, label=f"factor ω ({model.spec.factor_name})")
+    ax.set_xlabel("z₀")
+    ax.set_ylabel("z₁")
+    failed = float(np.mean(returns < min_return))
+    ax.set_title(f"{model.job.method} on {model.job.domain}/{model.job.split} (seed {model.job.seed}): "
+                 f"latent → factor; white: return < {min_return:g} ({failed:.0%})", fontsize=9)
+
+
+def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution: int = 51,
+                min_return: float = 0.5, seed: int = 0) -> Path:
+    model = load_checkpoint(checkpoint)
+    axis, factors, returns = latent_grid(model, extent=extent, resolution=resolution, seed=seed)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    _draw_latent_map(fig, ax, model, axis, factors, returns, min_return)
+    return _save(fig, out)
+
+
+def plot_pointmaze(checkpoint: Path, out: Path, *, n_trajectories: int = 50, extent: float = 3.0,
+                   resolution: int = 51, min_return: float = 0.5, seed: int = 0) -> Path:
+    """Paper Fig. 2 for any latent method trained on PointMaze."""
+    from gsd_bench import demos as demos_mod
+    from gsd_bench.domains.pointmaze import GOAL, START
+    from gsd_bench.rollout import collect
+    from gsd_bench.runner import ConfigError
+    from gsd_bench.splits import check_split, test_midpoints
+
+    model = load_checkpoint(checkpoint)
+    if model.job.domain != "pointmaze":
+        raise ConfigError(f"plot pointmaze needs a PointMaze checkpoint; this one is {model.job.domain!r} "
+                          "(use `gsd-bench plot latent` for other domains)")
+    dim = _latent_dim(model)
+    axis, factors, returns = latent_grid(model, extent=extent, resolution=resolution, seed=seed)
+    z = np.zeros((n_trajectories, dim), dtype=np.float32)
+    z[:] = np.random.default_rng(seed).standard_normal((n_trajectories, dim))
+    spec = model.spec
+    ro = collect(spec.make_env(n_trajectories, seed), model.method.behaviors_for_latents(z), horizon=spec.horizon,
+                 act_dim=spec.act_dim, action_low=spec.action_low, action_high=spec.action_high, seed=seed,
+                 who=f"method {model.job.method!r}")
+    colors = latent_colors(z)
+
+    plt = _pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.5, 10), gridspec_kw={"height_ratios": [1, 1]})
+    _draw_latent_map(fig, top, model, axis, factors, returns, min_return)
+    top.scatter(z[:, 0], z[:, 1], c=colors, s=18, edgecolors="k", linewidths=0.5, label="latents rolled out below")
+    top.legend(fontsize=7, loc="upper right")
+
+    demo_set = demos_mod.load("pointmaze")
+    _, test_iv = check_split(model.job.split)
+    labelled: set[str] = set()
+    for i in range(len(demo_set.obs)):
+        held_out = int(demo_set.interval[i]) in test_iv
+        label = "held-out demos" if held_out else "train demos"
+        bottom.plot(demo_set.obs[i, :, 0], demo_set.obs[i, :, 1], color="0.5" if held_out else "k",
+                    linestyle="--" if held_out else "-", lw=0.9, alpha=0.8, zorder=3,
+                    label=None if label in labelled else label)
+        labelled.add(label)
+    for i in range(n_trajectories):
+        bottom.plot(ro.obs[i, :, 0], ro.obs[i, :, 1], color=colors[i], lw=1.3, alpha=0.9, zorder=2)
+    bottom.scatter(*START, marker="o", s=80, color="tab:green", zorder=4, label="start")
+    bottom.scatter(*GOAL, marker="*", s=160, color="tab:red", zorder=4, label="goal")
+    want = test_midpoints(spec.factor_range, model.job.split)
+    bottom.scatter(np.zeros_like(want), want, marker="x", s=70, color="tab:purple", zorder=4,
+                   label="desired ω (test midpoints)")
+    bottom.axvline(0.0, color="0.8", lw=0.8, zorder=1)
+    bottom.set_aspect("equal")
+    bottom.set_xlabel("x")
+    bottom.set_ylabel("y")
+    bottom.set_title(f"{n_trajectories} behaviours, z ~ N(0, I), coloured by latent (hue = angle, "
+                     "saturation = radius); demos in black / grey", fontsize=9)
+    bottom.legend(fontsize=7, loc="lower left")
+    _draw_wheel(bottom)
+    return _save(fig, out)
+
+
+def _draw_wheel(ax, radius: float = COLOR_RADIUS) -> None:
+    """A small colour-wheel key (z₀ right, z₁ up, full saturation at ``radius``) in a corner of ``ax``."""
+    inset = ax.inset_axes([0.83, 0.74, 0.16, 0.24])
+    g = np.linspace(-radius, radius, 101)
+    gx, gy = np.meshgrid(g, g)
+    rgb = latent_colors(np.stack([gx.ravel(), gy.ravel()], axis=1), radius).reshape(101, 101, 3)
+    alpha = (np.hypot(gx, gy) <= radius).astype(float)[..., None]
+    inset.imshow(np.concatenate([rgb, alpha], axis=2), origin="lower", extent=(-radius, radius, -radius, radius))
+    inset.set_xticks([])
+    inset.set_yticks([])
+    inset.text(0.5, -0.12, f"z key (|z| = {radius:g} saturated)", transform=inset.transAxes, ha="center",
+               va="top", fontsize=6)
+    for s in inset.spines.values():
+        s.set_visible(False)
+
+
+# ------------------------------------------------------------------------------------------ CLI
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)")
+    sub = p.add_subparsers(dest="plot", required=True)
+
+    s = sub.add_parser("recovery", help="recovery error vs K with standard-error bands (paper Fig. 4)")
+    s.add_argument("--results", default="results", help="records folder (default: results)")
+    s.add_argument("--out", default="figures", help="output folder (default: figures)")
+    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
+    s.add_argument("--train", action="store_true", help="train-interval midpoints instead of test")
+    s.set_defaults(func=cmd_recovery)
+
+    s = sub.add_parser("tradeoff", help="recovery error vs normalised return (paper Fig. 5)")
+    s.add_argument("--results", default="results", help="records folder (default: results)")
+    s.add_argument("--out", default="figures", help="output folder (default: figures)")
+    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
+    s.add_argument("--k", type=int, default=50, help="K (default: 50)")
+    s.add_argument("--stat", default="average", choices=("average", "worst"))
+    s.set_defaults(func=cmd_tradeoff)
+
+    for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6)"),
+                        ("pointmaze", "paper Fig. 2: latent map and rolled-out paths coloured by latent")):
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("--checkpoint", required=True, help="a …/seed<N>.ckpt folder of a latent method")
+        s.add_argument("--out", default="figures", help="output folder (default: figures)")
+        s.add_argument("--extent", type=float, default=3.0, help="latent grid over [−E, E]² (default: 3)")
+        s.add_argument("--resolution", type=int, default=51, help="grid points per axis (default: 51)")
+        s.add_argument("--min-return", type=float, default=0.5, help="white below this normalised return (default: 0.5)")
+        s.add_argument("--seed", type=int, default=0, help="rollout / latent sampling seed (default: 0)")
+        if name == "pointmaze":
+            s.add_argument("--trajectories", type=int, default=50, help="paths drawn (default: 50)")
+        s.set_defaults(func=cmd_latent if name == "latent" else cmd_pointmaze)
+
+
+def _records(results: str) -> list[dict[str, Any]]:
+    from gsd_bench.leaderboard import load_records
+    from gsd_bench.runner import OutputError
+
+    recs = load_records(Path(results))
+    if not recs:
+        raise OutputError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")
+    return recs
+
+
+def _stem(checkpoint: str) -> str:
+    from gsd_bench.runner import JobSpec, OutputError
+
+    try:
+        job = JobSpec(**json.loads((Path(checkpoint) / "job.json").read_text()))
+    except (OSError, ValueError, TypeError) as exc:
+        raise OutputError(f"{checkpoint} is not a checkpoint folder (no readable job.json): {exc}") from exc
+    return f"{job.domain}-{job.split}-{job.method.replace(':', '--').replace('/', '_')}-seed{job.seed}"
+
+
+def cmd_recovery(args: argparse.Namespace) -> int:
+    from gsd_bench.leaderboard import load_paper
+
+    recs = _records(args.results)
+    key = "train_recovery_error" if args.train else "recovery_error"
+    name = "recovery-train" if args.train else "recovery"
+    tier = args.budget or (sorted({r["budget"] for r in recs})[0] if len({r["budget"] for r in recs}) == 1 else None)
+    path = plot_recovery(recs, Path(args.out) / f"{name}-{tier or 'all'}.png", budget=args.budget, key=key,
+                         paper=load_paper())
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_tradeoff(args: argparse.Namespace) -> int:
+    recs = _records(args.results)
+    tiers = sorted({r["budget"] for r in recs})
+    tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
+    path = plot_tradeoff(recs, Path(args.out) / f"tradeoff-{tier}.png", budget=args.budget, k=args.k, stat=args.stat)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_latent(args: argparse.Namespace) -> int:
+    path = plot_latent(Path(args.checkpoint), Path(args.out) / f"latent-{_stem(args.checkpoint)}.png",
+                       extent=args.extent, resolution=args.resolution, min_return=args.min_return, seed=args.seed)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_pointmaze(args: argparse.Namespace) -> int:
+    path = plot_pointmaze(Path(args.checkpoint), Path(args.out) / f"pointmaze-{_stem(args.checkpoint)}.png",
+                          n_trajectories=args.trajectories, extent=args.extent, resolution=args.resolution,
+                          min_return=args.min_return, seed=args.seed)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,158 @@
+"""``gsd-bench leaderboard``: aggregation over seeds, row order, tiers, the paper's cells, outputs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gsd_bench import leaderboard as lb
+from gsd_bench.cli import main
+from gsd_bench.io import atomic_write_json
+
+KS = (10, 20, 30, 40, 50)
+
+
+def make_record(method, seed, avg, *, domain="halfcheetah", split="interpolation", budget="quick",
+                ret=0.5, success=None, commit="abc123def4567890"):
+    """A hand-made record whose average error is ``avg`` at every K (worst = 2 × avg)."""
+    rec = {
+        "schema_version": 1, "method": method, "domain": domain, "split": split, "seed": seed,
+        "budget": budget, "pool_size": 1500 if budget != "smoke" else 100, "episodes_per_behavior": 5,
+        "recovery_error": {"average": {str(k): avg for k in KS}, "worst": {str(k): 2 * avg for k in KS}},
+        "train_recovery_error": {"average": {str(k): avg / 2 for k in KS}, "worst": {str(k): avg for k in KS}},
+        "normalized_return": ret, "extra_metrics": {} if success is None else {"success_rate": success},
+        "desired": {"test": [2.0, 4.0], "train": [1.0, 3.0, 5.0]}, "env_steps": 1000, "wall_time_s": 2.0,
+        "job_key": f"{method}-{domain}-{split}-{budget}-{seed}", "overrides": {},
+        "versions": {"python": "3.11.7", "torch": "2.13.0+cpu"}, "git_commit": commit,
+        "finished_at": "2025-01-01T00:00:00Z",
+    }
+    return rec
+
+
+def write(results: Path, rec: dict) -> Path:
+    path = results / rec["domain"] / rec["split"] / rec["method"] / f"seed{rec['seed']}.json"
+    atomic_write_json(path, rec)
+    return path
+
+
+@pytest.fixture
+def results(tmp_path):
+    out = tmp_path / "records"
+    for seed, avg in enumerate((0.1, 0.2, 0.3)):
+        write(out, make_record("ig", seed, avg, ret=0.4 + 0.1 * seed, success=0.5))
+    for seed in range(3):
+        write(out, make_record("gsd", seed, 0.05, ret=0.9, success=1.0))
+        write(out, make_record("oracle-train", seed, 0.4))
+        write(out, make_record("oracle-full", seed, 0.01))
+    write(out, make_record("bc", 0, 0.7))  # a single seed: no ±
+    write(out, make_record("bc", 0, 0.9, budget="smoke", split="extrapolation"))
+    # files that are not records must be ignored
+    atomic_write_json(out / "halfcheetah/interpolation/ig/seed0.failed.json", {"job_key": "x", "attempts": []})
+    atomic_write_json(out / "halfcheetah/interpolation/ig/seed0.ckpt/job.json", {"method": "ig"})
+    return out
+
+
+def test_mean_and_standard_error():
+    m, se, n = lb.mean_se([0.1, 0.2, 0.3])
+    assert (m, n) == (pytest.approx(0.2), 3)
+    assert se == pytest.approx(np.std([0.1, 0.2, 0.3], ddof=1) / math.sqrt(3))
+    assert lb.mean_se([0.7]) == (0.7, None, 1)
+
+
+def test_tables_aggregate_order_and_paper(results):
+    tables = lb.build_tables(lb.load_records(results), lb.load_paper())
+    assert [(t.domain, t.split, t.budget) for t in tables] == [
+        ("halfcheetah", "extrapolation", "smoke"), ("halfcheetah", "interpolation", "quick")]
+    quick = tables[1]
+    assert [r.method for r in quick.rows] == ["oracle-full", "oracle-train", "gsd", "ig", "bc"]
+    ig = next(r for r in quick.rows if r.method == "ig")
+    m, se, n = ig.stats["test_average_k10"]
+    assert n == 3 and m == pytest.approx(0.2) and se == pytest.approx(0.1 / math.sqrt(3))
+    assert ig.stats["test_worst_k50"][0] == pytest.approx(0.4)
+    assert ig.stats["success_rate"][0] == pytest.approx(0.5)
+    # the paper's App. H: HalfCheetah interpolation, IG, average, K = 10 → 0.258 ± 0.007
+    assert ig.paper["test_average_k10"] == (0.258, 0.007)
+    bc = next(r for r in quick.rows if r.method == "bc")
+    assert bc.stats["test_average_k10"] == (0.7, None, 1) and not bc.paper
+
+
+def test_markdown_and_csv_written(results, tmp_path):
+    out = tmp_path / "boards"
+    paths = lb.write_leaderboards(results, out, figures=False)
+    assert {p.name for p in paths} == {"halfcheetah-interpolation.md", "halfcheetah-interpolation.csv",
+                                       "halfcheetah-extrapolation.md", "halfcheetah-extrapolation.csv", "README.md"}
+    md = (out / "halfcheetah-interpolation.md").read_text()
+    lines = md.splitlines()
+    rows = [ln for ln in lines if ln.startswith("| `")]
+    assert [r.split("`")[1] for r in rows[:5]] == ["oracle-full", "oracle-train", "gsd", "ig", "bc"]
+    ig_row = next(ln for ln in lines if ln.startswith("| `ig`"))
+    assert "0.200 ± 0.058" in ig_row
+    paper_row = lines[lines.index(ig_row) + 1]
+    assert paper_row.startswith("| ↳ *paper*") and "0.258 ± 0.007" in paper_row
+    bc_row = next(ln for ln in lines if ln.startswith("| `bc`"))
+    assert "0.700 |" in bc_row and "0.700 ±" not in bc_row
+    assert "## Budget tier `quick`" in md and "smoke" not in md.split("## Budget tier")[1].split("\n")[0]
+    assert "gsd-bench sweep --methods oracle-full,oracle-train,gsd,ig --domains halfcheetah " \
+           "--splits interpolation --seeds 0-2 --budget quick" in md
+    assert "--seeds 0 --budget quick" in md  # bc's single seed gets its own command
+    assert "`abc123def456`" in md and "torch 2.13.0+cpu" in md and "1500 behaviours" in md
+    assert "The paper also reports" in md and "`ig-lipz`" in md
+
+    with open(out / "halfcheetah-interpolation.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    ig = next(r for r in table if r["method"] == "ig")
+    assert float(ig["test_average_k10"]) == pytest.approx(0.2)
+    assert float(ig["test_average_k10_se"]) == pytest.approx(0.1 / math.sqrt(3))
+    assert float(ig["test_average_k10_paper"]) == 0.258 and float(ig["test_average_k10_paper_se"]) == 0.007
+    assert ig["n_seeds"] == "3" and ig["seeds"] == "0-2" and ig["budget"] == "quick"
+    assert next(r for r in table if r["method"] == "bc")["test_average_k10_se"] == ""
+
+    index = (out / "README.md").read_text()
+    assert "[halfcheetah-interpolation.md](halfcheetah-interpolation.md)" in index
+    assert "gsd-bench leaderboard --results" in index
+
+
+def test_regeneration_is_byte_identical_and_includes_figures(results, tmp_path):
+    out = tmp_path / "boards"
+    lb.write_leaderboards(results, out)
+    first = {p: p.read_bytes() for p in out.glob("*.*")}
+    assert (out / "figures" / "recovery-quick.png").stat().st_size > 10_000
+    assert "figures/tradeoff-smoke.png" in (out / "README.md").read_text()
+    lb.write_leaderboards(results, out)
+    assert {p: p.read_bytes() for p in out.glob("*.*")} == first
+
+
+def test_bad_files_are_reported_not_counted(results):
+    (results / "halfcheetah/interpolation/ig/seed9.json").write_text("{ truncated")
+    atomic_write_json(results / "halfcheetah/interpolation/ig/seed8.json", {"hello": 1})
+    warnings = []
+    recs = lb.load_records(results, warn=warnings.append)
+    assert len(recs) == 3 + 9 + 2 and len(warnings) == 2
+    assert any("not valid JSON" in w for w in warnings) and any("not a run record" in w for w in warnings)
+
+
+def test_cli(results, tmp_path, capsys):
+    assert main(["leaderboard", "--results", str(results), "--out", str(tmp_path / "b"), "--no-figures"]) == 0
+    assert (tmp_path / "b" / "halfcheetah-interpolation.md").exists()
+    assert main(["leaderboard", "--results", str(tmp_path / "empty"), "--out", str(tmp_path / "c")]) == 2
+    assert "no run records" in capsys.readouterr().err
+
+
+def test_leaderboard_from_a_real_sweep(tmp_path):
+    """End to end: records from real (smoke) runs, not hand-made ones."""
+    from gsd_bench.runner import JobSpec, run
+
+    for method in ("oracle-train", "oracle-full"):
+        for seed in (0, 1):
+            run(JobSpec(method=method, split="interpolation", seed=seed, budget="smoke"), tmp_path / "rec",
+                progress=False)
+    lb.write_leaderboards(tmp_path / "rec", tmp_path / "b", figures=False)
+    rows = list(csv.DictReader(open(tmp_path / "b" / "pointmaze-interpolation.csv")))
+    recs = [json.loads((tmp_path / "rec/pointmaze/interpolation/oracle-full" / f"seed{s}.json").read_text()) for s in (0, 1)]
+    expect = np.mean([r["recovery_error"]["average"]["50"] for r in recs])
+    assert float(rows[0]["test_average_k50"]) == pytest.approx(expect) and rows[0]["method"] == "oracle-full"

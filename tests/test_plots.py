@@ -1,0 +1,156 @@
+"""``gsd-bench plot``: every figure renders a real, non-blank PNG; latent maps measure what they draw."""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gsd_bench import plots
+from gsd_bench.cli import main
+from gsd_bench.leaderboard import load_paper
+from gsd_bench.runner import ConfigError, JobSpec, run
+
+# A latent method for the latent figures without the real GSD: latent z behaves as the PointMaze
+# expert with ω = tanh(z₀), except that it stands still (task failed) where z₁ > 2.
+TOYS = textwrap.dedent('''
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from gsd_bench.domains.pointmaze import PointMazeExpert
+    from gsd_bench.io import atomic_write_json
+
+
+    class _Latents:
+        def __init__(self, z):
+            self.expert = PointMazeExpert(np.tanh(z[:, 0]))
+            self.still = z[:, 1] > 2.0
+
+        def reset(self):
+            self.expert.reset()
+
+        def act(self, obs):
+            a = self.expert.act(obs)
+            a[self.still] = 0.0
+            return a
+
+
+    class LatentToy:
+        latent_dim = 2
+
+        def fit(self, task, demos, *, budget, seed):
+            self.fitted_on = task.split
+
+        def behaviors(self, n, *, seed):
+            return self.behaviors_for_latents(np.random.default_rng(seed).standard_normal((n, 2)))
+
+        def behaviors_for_latents(self, z):
+            return _Latents(np.asarray(z, dtype=np.float64))
+
+        def save(self, directory):
+            atomic_write_json(Path(directory) / "toy.json", {"fitted_on": self.fitted_on})
+
+        def load(self, directory, task):
+            self.fitted_on = json.loads((Path(directory) / "toy.json").read_text())["fitted_on"]
+
+
+    class NoLatents(LatentToy):
+        behaviors_for_latents = None
+
+        def behaviors(self, n, *, seed):
+            return PointMazeExpert(np.zeros(n))
+''')
+TOY_MODULE = "gsd_plot_toys"
+
+
+@pytest.fixture(scope="module")
+def toy_checkpoints(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("plot_toys")
+    (folder / f"{TOY_MODULE}.py").write_text(TOYS)
+    sys.path.insert(0, str(folder))
+    out = folder / "results"
+    ckpts = {}
+    for cls in ("LatentToy", "NoLatents"):
+        job = JobSpec(method=f"{TOY_MODULE}:{cls}", domain="pointmaze", split="interpolation", seed=0, budget="smoke")
+        run(job, out, progress=False)
+        ckpts[cls] = job.checkpoint_dir(out)
+    yield ckpts
+    sys.path.remove(str(folder))
+
+
+def assert_real_png(path: Path, min_kb: float = 10.0) -> None:
+    from matplotlib.image import imread
+
+    assert path.exists() and path.stat().st_size > min_kb * 1024, f"{path} is missing or tiny"
+    pixels = imread(path)[..., :3]
+    assert pixels.std() > 0.05, f"{path} looks blank (pixel std {pixels.std():.3f})"
+    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 50
+
+
+def make_record(method, seed, *, split="interpolation", domain="halfcheetah", budget="quick", base=0.3, ret=0.8):
+    errs = {stat: {str(k): base * (1.5 if stat == "worst" else 1.0) * (1 + 10 / k) + 0.01 * seed
+                   for k in (10, 20, 30, 40, 50)} for stat in ("average", "worst")}
+    return {"schema_version": 1, "method": method, "domain": domain, "split": split, "seed": seed,
+            "budget": budget, "pool_size": 1500, "recovery_error": errs, "train_recovery_error": errs,
+            "normalized_return": ret + 0.01 * seed, "extra_metrics": {}, "desired": {"test": [2, 4], "train": [1, 3, 5]}}
+
+
+@pytest.fixture
+def records():
+    recs = []
+    for split in ("interpolation", "extrapolation"):
+        for m, base, ret in (("oracle-full", 0.02, 0.95), ("oracle-train", 0.4, 0.95), ("ig", 0.5, 0.6), ("gsd", 0.2, 0.7)):
+            recs += [make_record(m, s, split=split, base=base, ret=ret) for s in range(3)]
+    return recs
+
+
+def test_recovery_plot(records, tmp_path):
+    path = plots.plot_recovery(records, tmp_path / "recovery.png", paper=load_paper())
+    assert_real_png(path)
+
+
+def test_tradeoff_plot(records, tmp_path):
+    path = plots.plot_tradeoff(records, tmp_path / "tradeoff.png", k=30, stat="worst")
+    assert_real_png(path)
+
+
+def test_record_plots_refuse_mixed_tiers(records, tmp_path):
+    mixed = records + [make_record("bc", 0, budget="smoke")]
+    with pytest.raises(ConfigError, match="several budget tiers"):
+        plots.plot_recovery(mixed, tmp_path / "x.png")
+    assert_real_png(plots.plot_recovery(mixed, tmp_path / "smoke.png", budget="smoke"), min_kb=5)
+
+
+def test_latent_grid_measures_the_factor(toy_checkpoints):
+    model = plots.load_checkpoint(toy_checkpoints["LatentToy"])
+    assert model.method.fitted_on == "interpolation"  # load() ran
+    axis, factors, returns = plots.latent_grid(model, extent=3.0, resolution=13)
+    still = axis[:, None].repeat(13, axis=1) > 2.0  # maps are indexed [z1, z0]
+    assert np.all(returns[still] < 0.5) and np.all(returns[~still] > 0.99)
+    expected = np.tanh(axis)[None, :].repeat(13, axis=0)
+    assert np.allclose(factors[~still], expected[~still], atol=1e-3)
+
+
+def test_latent_plot(toy_checkpoints, tmp_path):
+    assert_real_png(plots.plot_latent(toy_checkpoints["LatentToy"], tmp_path / "latent.png", resolution=31))
+
+
+def test_pointmaze_plot_via_cli(toy_checkpoints, tmp_path, capsys):
+    ckpt = toy_checkpoints["LatentToy"]
+    assert main(["plot", "pointmaze", "--checkpoint", str(ckpt), "--out", str(tmp_path), "--resolution", "25"]) == 0
+    (png,) = tmp_path.glob("pointmaze-*.png")
+    assert_real_png(png, min_kb=30)
+
+
+def test_latent_plots_need_a_latent_method(toy_checkpoints, tmp_path, capsys):
+    with pytest.raises(ConfigError, match="no behaviors_for_latents"):
+        plots.plot_latent(toy_checkpoints["NoLatents"], tmp_path / "x.png")
+    assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["NoLatents"]), "--out", str(tmp_path)]) == 2
+    assert "latent method" in capsys.readouterr().err
+    assert main(["plot", "latent", "--checkpoint", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "not a checkpoint folder" in capsys.readouterr().err

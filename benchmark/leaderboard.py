@@ -205,13 +205,23 @@ def build_tables(records: list[dict[str, Any]], paper: dict | None = None) -> li
 # ---------------------------------------------------------------------------------- rendering
 
 
-def fmt(x: float | None) -> str:
+def _decimals(x: float) -> int:
     """Three decimals, or two significant digits below 0.01 (oracle errors are that small)."""
+    if x == 0 or abs(x) >= 0.01:
+        return 3
+    return min(12, 1 - math.floor(math.log10(abs(x))))
+
+
+def fmt(x: float | None, decimals: int | None = None) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return ""
-    if x == 0:
-        return "0"
-    return f"{x:.3f}" if abs(x) >= 0.01 else f"{x:.2g}"
+    return f"{x:.{_decimals(x) if decimals is None else decimals}f}"
+
+
+def fmt_pm(m: float, se: float | None) -> str:
+    """``mean ± s.e.`` with the standard error to the mean's precision (no ± for one seed)."""
+    d = _decimals(m)
+    return fmt(m, d) if se is None else f"{fmt(m, d)} ± {fmt(se, d)}"
 
 
 def fmt_cell(col: Column, stat: tuple[float, float | None, int] | None) -> str:
@@ -222,7 +232,7 @@ def fmt_cell(col: Column, stat: tuple[float, float | None, int] | None) -> str:
         return f"{m:,.0f}"
     if col.kind == "seconds":
         return f"{m:.1f}"
-    return fmt(m) if se is None else f"{fmt(m)} ± {fmt(se)}"
+    return fmt_pm(m, se)
 
 
 def _best(table: Table, col: Column) -> float | None:
@@ -249,7 +259,7 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
         name = f"`{row.label}`" + (" *(reference)*" if row.method in REFERENCE_ROWS else "")
         lines.append(f"| {name} | {len(row.seeds)} | " + " | ".join(cells) + " |")
         if with_paper and row.paper:
-            cells = [f"{fmt(row.paper[c.id][0])} ± {fmt(row.paper[c.id][1])}" if c.id in row.paper else ""
+            cells = [fmt_pm(*row.paper[c.id]) if c.id in row.paper else ""
                      for c in columns]
             lines.append("| ↳ *paper* | 5 | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -697,7 +697,8 @@ def _drive(queue: deque[_Pending], outcomes: dict[str, JobOutcome], out: Path, r
                 if status == FAILED:
                     o.failure_path = _record_failure(task, result, out, final=True)
                     o.error = result.get("error")
-                    console.print(f"[red]failed[/] {_label(task.job)}: {o.error} → {o.failure_path}")
+                    console.print(f"[red]failed[/] {_label(task.job)}: {o.error} → {_show(o.failure_path)}",
+                                  soft_wrap=True)
                 elif status == DONE:
                     failed_path(task.job, out).unlink(missing_ok=True)
                     o.failure_path = None
@@ -710,6 +711,14 @@ def _drive(queue: deque[_Pending], outcomes: dict[str, JobOutcome], out: Path, r
                 bar.update(bar_id, advance=1, description=describe())
 
 
+def _show(path: Path | None) -> str:
+    """A path relative to the working directory when it is below it."""
+    try:
+        return str(Path(path).relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 def print_summary(summary: SweepSummary, *, max_listed: int = 25) -> None:
     from rich.console import Console
 
@@ -718,12 +727,12 @@ def print_summary(summary: SweepSummary, *, max_listed: int = 25) -> None:
         f"[bold]sweep finished[/] in {summary.wall_time_s:.1f} s ({summary.backend}, {summary.workers} workers): "
         f"{len(summary.done)} done, {len(summary.skipped)} skipped (already finished), "
         + (f"{len(summary.busy)} running in another sweep, " if summary.busy else "")
-        + f"{len(summary.failed)} failed — results in {summary.out}", highlight=False)
+        + f"{len(summary.failed)} failed — results in {_show(summary.out)}", highlight=False, soft_wrap=True)
     for title, items in (("done", summary.done), ("failed", summary.failed), ("busy", summary.busy)):
         for o in items[:max_listed]:
-            path = o.failure_path if o.status == FAILED else o.record_path
+            path = _show(o.failure_path if o.status == FAILED else o.record_path)
             extra = f"  [{o.error}]" if o.error else ""
-            console.print(f"  {title:6} {path}{extra}", highlight=False, markup=False)
+            console.print(f"  {title:6} {path}{extra}", highlight=False, markup=False, soft_wrap=True)
         if len(items) > max_listed:
             console.print(f"  … and {len(items) - max_listed} more {title}")
 

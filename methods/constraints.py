@@ -51,7 +51,7 @@ def multiplier_step(multiplier: LagrangeMultiplier, opt: torch.optim.Optimizer, 
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
-    return float(multiplier.value)
+    return float(multiplier.value.detach())
 
 
 @dataclass(frozen=True)
@@ -91,5 +91,6 @@ def constrained_decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimize
         nn.utils.clip_grad_norm_(decoder.parameters(), grad_clip)
     opt.step()
     lam = multiplier_step(multiplier, lambda_opt, term)
-    return {"losses/decoder_log_q": float(log_q.mean()), "charts/constraint_delta": float(delta.mean()),
+    delta = delta.detach()
+    return {"losses/decoder_log_q": float(log_q.detach().mean()), "charts/constraint_delta": float(delta.mean()),
             "charts/constraint_violation": float((delta < 0).float().mean()), "charts/lambda": lam}

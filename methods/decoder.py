@@ -87,4 +87,4 @@ def decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimizer, sa: torch
     if grad_clip is not None:
         nn.utils.clip_grad_norm_(decoder.parameters(), grad_clip)
     opt.step()
-    return {"losses/decoder_log_q": float(log_q)}
+    return {"losses/decoder_log_q": float(log_q.detach())}

@@ -51,5 +51,5 @@ class IGConDist(OnlineImitation):
             penalty = distillation_penalty(disc, real, fake[: cfg.disc_batch], cfg.distill_weight)
             metrics = adversarial_step(disc, self.opts["disc"], real, fake, gp_weight=cfg.gp_weight, gen=self.gen,
                                        penalty=penalty)
-        metrics["charts/bias_b"] = float(disc.bias)
+        metrics["charts/bias_b"] = float(disc.bias.detach())
         return metrics

@@ -216,7 +216,7 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
             count += 1
     pg, vl, bcl, kl, cf = (sums / max(count, 1)).tolist()
     return {"losses/policy": pg, "losses/value": vl, "losses/bc": bcl, "charts/approx_kl": kl,
-            "charts/clip_fraction": cf, "charts/policy_std": float(torch.exp(policy.log_std).mean())}
+            "charts/clip_fraction": cf, "charts/policy_std": float(torch.exp(policy.log_std.detach()).mean())}
 
 
 def bc_warmstart(policy: GaussianPolicy, x: torch.Tensor, acts: torch.Tensor, *, steps: int, lr: float,

@@ -1,0 +1,228 @@
+"""Unit tests of the online methods' building blocks, on hand-made inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from gsd_bench.methods.blocks import DemoTensors
+from gsd_bench.methods.constraints import (LagrangeMultiplier, TransitionPairs, constrained_decoder_step,
+                                           constraint_term, multiplier_step, relevance_delta)
+from gsd_bench.methods.decoder import GaussianDecoder, gaussian_log_prob, infer_demo_latents, product_of_gaussians
+from gsd_bench.methods.discriminators import (ConditionedDistillation, bce_loss, conditioned_samples,
+                                              distillation_penalty, gradient_penalty, imitation_reward,
+                                              mismatched_demos)
+from gsd_bench.methods.ppo import GaussianPolicy, PPOConfig, bc_weight, gae
+
+
+def gen(seed: int = 0) -> torch.Generator:
+    return torch.Generator().manual_seed(seed)
+
+
+# --------------------------------------------------------------------------- Eq. 2 and λ
+def test_delta_of_eq2_on_hand_made_inputs():
+    # given f(s,a) = 0.5, f(s',a') = 1, ‖s⊕a − s'⊕a'‖ = 2, λ_C = 1
+    f, f_next, pair = torch.tensor([0.5, 0.5, 0.0]), torch.tensor([1.0, 1.0, 1.0]), torch.tensor([2.0, 2.0, 2.0])
+    latent = torch.tensor([1.0, 3.0, 3.0])
+    delta = relevance_delta(f, f_next, pair, latent, lambda_c=1.0)
+    # then δ = 0.5 · (2 − 1) satisfied, 0.5 · (2 − 3) violated, and 0 when the start pair is irrelevant
+    assert torch.allclose(delta, torch.tensor([0.5, -0.5, 0.0]))
+
+
+def test_delta_scales_the_allowance_by_relevance_of_the_next_pair():
+    delta = relevance_delta(torch.ones(2), torch.tensor([1.0, 0.1]), torch.ones(2), torch.full((2,), 0.5), lambda_c=1.0)
+    assert delta[0] > 0 > delta[1]  # a low-relevance destination must keep the same latent
+
+
+def test_constraint_term_caps_at_the_slack():
+    assert torch.equal(constraint_term(torch.tensor([-1.0, 0.0, 5.0]), 1e-6), torch.tensor([-1.0, 0.0, 1e-6]))
+
+
+def test_multiplier_grows_while_violated_and_shrinks_through_the_slack_when_satisfied():
+    def run(delta: float, steps: int) -> list[float]:
+        lam = LagrangeMultiplier(100.0)
+        opt = torch.optim.Adam(lam.parameters(), lr=1e-2)
+        term = constraint_term(torch.full((8,), delta), 1e-6)
+        return [multiplier_step(lam, opt, term) for _ in range(steps)]
+
+    grown = run(-0.3, 20)  # violated: min(δ, ε) = δ < 0
+    assert all(b > a for a, b in zip([100.0] + grown, grown))
+    shrunk = run(2.0, 20)  # satisfied: min(δ, ε) = ε > 0, a small but positive gradient
+    assert all(b < a for a, b in zip([100.0] + shrunk, shrunk))
+    assert run(1e-7, 5)[-1] < 100.0  # 0 ≤ δ < ε still counts as satisfied-with-slack
+
+
+def test_constrained_step_pulls_latent_means_together_when_violated():
+    torch.manual_seed(0)
+    dec = GaussianDecoder(2, 2, (16,))
+    with torch.no_grad():
+        dec.mean_head.weight.mul_(20)  # very different latents for nearby pairs
+    sa = torch.randn(64, 2)
+    pairs = TransitionPairs(sa=sa, sa_next=sa + 0.01, z=torch.zeros(64, 2), f=torch.ones(64), f_next=torch.zeros(64),
+                            pair_distance=torch.full((64,), 0.01 * math.sqrt(2)))
+    gap = lambda: float(torch.linalg.vector_norm(dec(pairs.sa)[0] - dec(pairs.sa_next)[0], dim=-1).mean().detach())
+    before = gap()
+    lam = LagrangeMultiplier(100.0)
+    opt, lam_opt = torch.optim.Adam(dec.parameters(), lr=1e-2), torch.optim.Adam(lam.parameters(), lr=1e-3)
+    for _ in range(100):
+        m = constrained_decoder_step(dec, opt, lam, lam_opt, pairs, lambda_c=1.0, slack=1e-6, batch=64, gen=gen(),
+                                     grad_clip=None)
+    assert gap() < 0.5 * before
+    assert m["charts/lambda"] > 100.0 and m["charts/constraint_violation"] > 0
+
+
+# --------------------------------------------------------------------------- decoder
+def test_product_of_gaussians_hand_computed():
+    # N(0, 1) · N(3, 2²): precision 1 + 1/4, mean (0 + 3/4) / 1.25 = 0.6, variance 0.8
+    mu = torch.tensor([[0.0], [3.0]])
+    log_std = torch.log(torch.tensor([[1.0], [2.0]]))
+    mean, var = product_of_gaussians(mu, log_std)
+    assert torch.allclose(mean, torch.tensor([[0.6]])) and torch.allclose(var, torch.tensor([[0.8]]))
+
+
+def test_product_of_gaussians_pools_by_group():
+    mu = torch.tensor([[0.0, 1.0], [2.0, 1.0], [5.0, -1.0]])
+    log_std = torch.zeros(3, 2)
+    mean, var = product_of_gaussians(mu, log_std, torch.tensor([0, 0, 1]), 2)
+    assert torch.allclose(mean, torch.tensor([[1.0, 1.0], [5.0, -1.0]]))
+    assert torch.allclose(var, torch.tensor([[0.5, 0.5], [1.0, 1.0]]))
+
+
+def test_infer_demo_latents_is_the_per_demo_product():
+    torch.manual_seed(0)
+    dec = GaussianDecoder(3, 2, (8,))
+    demo = DemoTensors(obs=torch.randn(5, 2), acts=torch.randn(5, 1), demo=torch.tensor([0, 0, 1, 1, 1]), num_demos=2)
+    z = infer_demo_latents(dec, demo)
+    mu, log_std = dec(torch.cat([demo.obs, demo.acts], -1))
+    expected = product_of_gaussians(mu[2:], log_std[2:])[0][0]
+    assert z.shape == (2, 2) and torch.allclose(z[1], expected)
+
+
+def test_decoder_log_std_is_clamped():
+    dec = GaussianDecoder(2, 2, (4,))
+    with torch.no_grad():
+        dec.log_std_head.bias.fill_(50.0)
+    assert float(dec(torch.zeros(1, 2))[1].max().detach()) == 2.0
+
+
+def test_gaussian_log_prob_matches_torch():
+    z, mu, ls = torch.randn(4, 2), torch.randn(4, 2), torch.randn(4, 2)
+    ref = torch.distributions.Normal(mu, ls.exp()).log_prob(z).sum(-1)
+    assert torch.allclose(gaussian_log_prob(z, mu, ls), ref, atol=1e-5)
+
+
+@pytest.mark.parametrize("lambda_c", [0.1, 2.0])
+def test_spectral_norm_bounds_the_decoder_lipschitz_constant(lambda_c):
+    torch.manual_seed(1)
+    dec = GaussianDecoder(6, 2, (100, 256), lipschitz_scale=lambda_c)
+    for _ in range(30):  # let the power iteration converge, as it does during training
+        dec(torch.randn(8, 6))
+    dec.eval()
+    x, y = torch.randn(4000, 6) * 3, torch.randn(4000, 6) * 3
+    with torch.no_grad():
+        ratio = torch.linalg.vector_norm(dec(x)[0] - dec(y)[0], dim=-1) / torch.linalg.vector_norm(x - y, dim=-1)
+    assert float(ratio.max()) <= lambda_c * 1.01
+
+
+def test_unconstrained_decoder_is_not_bounded_by_a_small_lambda_c():
+    torch.manual_seed(1)
+    dec = GaussianDecoder(6, 2, (100, 256))
+    x, y = torch.randn(4000, 6), torch.randn(4000, 6)
+    with torch.no_grad():
+        ratio = torch.linalg.vector_norm(dec(x)[0] - dec(y)[0], dim=-1) / torch.linalg.vector_norm(x - y, dim=-1)
+    assert float(ratio.max()) > 0.1
+
+
+# --------------------------------------------------------------------------- discriminators
+class Linear(nn.Module):
+    def __init__(self, w: list[float], c: float) -> None:
+        super().__init__()
+        self.w, self.c = torch.tensor(w), c
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x @ self.w + self.c
+
+
+def test_gradient_penalty_of_a_linear_discriminator():
+    # ∇_x (w·x + c) = w everywhere, ‖w‖ = 5, so the two-sided penalty is (5 − 1)² = 16 at any interpolate
+    gp = gradient_penalty(Linear([3.0, 4.0], 1.0), torch.randn(32, 2), torch.randn(32, 2), gen())
+    assert float(gp) == pytest.approx(16.0)
+    assert float(gradient_penalty(Linear([0.6, 0.8], 0.0), torch.randn(8, 2), torch.randn(8, 2), gen())) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_bce_and_reward_from_logits():
+    assert float(bce_loss(torch.zeros(4), torch.zeros(4))) == pytest.approx(2 * math.log(2))
+    d = torch.tensor([0.1, 0.5, 0.9])
+    logit = torch.log(d / (1 - d))
+    assert torch.allclose(imitation_reward(logit), -torch.log(1 - d), atol=1e-6)
+
+
+def test_conditioned_distillation_structure():
+    torch.manual_seed(0)
+    disc = ConditionedDistillation(3, 2, (8,), lambda_s=10.0, b_init=-5.0)
+    x = torch.randn(16, 5)
+    with torch.no_grad():
+        f, g = disc.task_relevance(x), disc.residual(x)
+    assert float(f.min()) >= 0 and float(f.max()) <= 1 and float(g.min()) >= 0 and float(g.max()) <= 1
+    assert torch.allclose(disc(x), 10.0 * (f + g) - 5.0)
+    assert torch.allclose(disc.task_relevance(x[:, :3]), f)  # f ignores z
+    pen = distillation_penalty(disc, x[:8], x[8:], 0.5)
+    assert float(pen.detach()) == pytest.approx(0.5 * float(g[:8].pow(2).mean() + g[8:].pow(2).mean()), rel=1e-6)
+
+
+def test_mismatched_demos_never_pick_their_own_and_cover_the_others():
+    idx = torch.tensor([0, 1, 2] * 200)
+    wrong = mismatched_demos(idx, 3, gen())
+    assert not bool((wrong == idx).any())
+    assert set(wrong[idx == 0].tolist()) == {1, 2}
+
+
+def test_conditioned_samples_pair_expert_states_with_mismatched_latents_as_fakes():
+    demo = DemoTensors(obs=torch.arange(12.0).reshape(6, 2), acts=torch.zeros(6, 1),
+                       demo=torch.tensor([0, 0, 1, 1, 2, 2]), num_demos=3)
+    latents = torch.tensor([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])
+    policy_saz = torch.full((10, 5), -7.0)
+    real, fake = conditioned_samples(demo, latents, policy_saz, 16, gen())
+    assert len(real) == len(fake) == 32  # real rows up-sampled to balance the classes
+    assert bool((fake[:16] == -7.0).all())  # policy fakes first
+    row_demo = lambda rows: torch.div(rows[:, 0], 4, rounding_mode="floor").long()  # obs row i -> demo i // 2
+    assert torch.equal(real[:, 3:], latents[row_demo(real)])
+    assert not bool((fake[16:, 3] == row_demo(fake[16:]).float()).any())
+
+
+# --------------------------------------------------------------------------- PPO core
+def test_gae_hand_computed_with_terminal_horizon():
+    r = torch.tensor([[1.0], [1.0]])
+    v = torch.tensor([[0.5], [0.5]])
+    adv, ret = gae(r, v, gamma=0.5, lam=0.5)
+    # δ1 = 1 − 0.5 = 0.5; δ0 = 1 + 0.5·0.5 − 0.5 = 0.75; A0 = 0.75 + 0.25·0.5
+    assert torch.allclose(adv, torch.tensor([[0.875], [0.5]]))
+    assert torch.allclose(ret, adv + v)
+    boot, _ = gae(r, v, gamma=0.5, lam=0.5, last_value=torch.tensor([2.0]))
+    assert float(boot[1]) == pytest.approx(1.5)
+
+
+@torch.no_grad()
+def test_policy_log_prob_is_the_gaussian_around_the_squashed_mean():
+    torch.manual_seed(0)
+    pi = GaussianPolicy(3, 2, (8,), np.array([-1.0, 0.0]), np.array([1.0, 4.0]), init_log_std=-0.5)
+    x = torch.randn(6, 3) * 10
+    mean = pi.mean(x)
+    assert bool((mean[:, 0].abs() <= 1).all()) and bool((mean[:, 1] >= 0).all() and (mean[:, 1] <= 4).all())
+    a = torch.randn(6, 2) * 3  # samples outside the box are fine: no squashing of the sample
+    ref = torch.distributions.Normal(mean, torch.exp(pi.log_std)).log_prob(a).sum(-1)
+    assert torch.allclose(pi.log_prob(x, a), ref, atol=1e-5)
+    ent = torch.distributions.Normal(torch.zeros(2), torch.exp(pi.log_std)).entropy().sum()
+    assert float(pi.entropy()) == pytest.approx(float(ent), rel=1e-6)
+
+
+def test_ppobc_weight_halves_every_halflife():
+    cfg = PPOConfig(bc_weight=0.2, bc_halflife=0.1)
+    assert bc_weight(cfg, 0.0) == pytest.approx(0.2)
+    assert bc_weight(cfg, 0.1) == pytest.approx(0.1)
+    assert bc_weight(cfg, 0.3) == pytest.approx(0.025)
+    assert bc_weight(PPOConfig(), 0.5) == 0.0

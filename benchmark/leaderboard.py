@@ -405,7 +405,8 @@ def render_index(files: list[tuple[str, str, list[Table]]], figures: list[Path],
         tiers = ", ".join(f"`{t.budget}`" for t in tables)
         methods = ", ".join(dict.fromkeys(f"`{row.label}`" for t in tables for row in t.rows))
         seeds = " / ".join(str(max(len(row.seeds) for row in t.rows)) for t in tables)
-        lines.append(f"| {d} | {s} | {tiers} | {methods} | {seeds} | [{stem}.md]({stem}.md) | [{stem}.csv]({stem}.csv) |")
+        links = f"[{stem}.md]({stem}.md) | [{stem}.csv]({stem}.csv)"
+        lines.append(f"| {d} | {s} | {tiers} | {methods} | {seeds} | {links} |")
     if figures:
         lines += ["", "## Figures", ""]
         for fig in figures:

@@ -342,7 +342,8 @@ def _draw_wheel(ax, radius: float = COLOR_RADIUS) -> None:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)")
+    p = subparsers.add_parser(
+        "plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)")
     sub = p.add_subparsers(dest="plot", required=True)
 
     s = sub.add_parser("recovery", help="recovery error vs K with standard-error bands (paper Fig. 4)")
@@ -367,7 +368,8 @@ def add_parser(subparsers) -> None:
         s.add_argument("--out", default="figures", help="output folder (default: figures)")
         s.add_argument("--extent", type=float, default=3.0, help="latent grid over [−E, E]² (default: 3)")
         s.add_argument("--resolution", type=int, default=51, help="grid points per axis (default: 51)")
-        s.add_argument("--min-return", type=float, default=0.5, help="white below this normalised return (default: 0.5)")
+        s.add_argument("--min-return", type=float, default=0.5,
+                       help="white below this normalised return (default: 0.5)")
         s.add_argument("--seed", type=int, default=0, help="rollout / latent sampling seed (default: 0)")
         if name == "pointmaze":
             s.add_argument("--trajectories", type=int, default=50, help="paths drawn (default: 50)")

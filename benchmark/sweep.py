@@ -621,6 +621,11 @@ def sweep(
         if is_finished(job, out):
             outcomes[job.key()] = JobOutcome(job=job, status=SKIPPED, attempts=0, record_path=job.record_path(out))
         else:
+            other = _read_json(job.record_path(out))
+            if other is not None:
+                print(f"note: {_show(job.record_path(out))} holds another job's record (budget "
+                      f"{other.get('budget')}, overrides {other.get('overrides')}); this sweep replaces it",
+                      file=sys.stderr)
             outcomes[job.key()] = JobOutcome(job=job, status="pending", attempts=0, record_path=job.record_path(out))
             queue.append(_Pending(job=job, attempt=1, resume=False))
     slots = 0

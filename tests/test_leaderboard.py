@@ -153,6 +153,7 @@ def test_leaderboard_from_a_real_sweep(tmp_path):
                 progress=False)
     lb.write_leaderboards(tmp_path / "rec", tmp_path / "b", figures=False)
     rows = list(csv.DictReader(open(tmp_path / "b" / "pointmaze-interpolation.csv")))
-    recs = [json.loads((tmp_path / "rec/pointmaze/interpolation/oracle-full" / f"seed{s}.json").read_text()) for s in (0, 1)]
+    folder = tmp_path / "rec/pointmaze/interpolation/oracle-full"
+    recs = [json.loads((folder / f"seed{s}.json").read_text()) for s in (0, 1)]
     expect = np.mean([r["recovery_error"]["average"]["50"] for r in recs])
     assert float(rows[0]["test_average_k50"]) == pytest.approx(expect) and rows[0]["method"] == "oracle-full"

@@ -97,14 +97,16 @@ def make_record(method, seed, *, split="interpolation", domain="halfcheetah", bu
                    for k in (10, 20, 30, 40, 50)} for stat in ("average", "worst")}
     return {"schema_version": 1, "method": method, "domain": domain, "split": split, "seed": seed,
             "budget": budget, "pool_size": 1500, "recovery_error": errs, "train_recovery_error": errs,
-            "normalized_return": ret + 0.01 * seed, "extra_metrics": {}, "desired": {"test": [2, 4], "train": [1, 3, 5]}}
+            "normalized_return": ret + 0.01 * seed, "extra_metrics": {},
+            "desired": {"test": [2, 4], "train": [1, 3, 5]}}
 
 
 @pytest.fixture
 def records():
     recs = []
     for split in ("interpolation", "extrapolation"):
-        for m, base, ret in (("oracle-full", 0.02, 0.95), ("oracle-train", 0.4, 0.95), ("ig", 0.5, 0.6), ("gsd", 0.2, 0.7)):
+        rows = (("oracle-full", 0.02, 0.95), ("oracle-train", 0.4, 0.95), ("ig", 0.5, 0.6), ("gsd", 0.2, 0.7))
+        for m, base, ret in rows:
             recs += [make_record(m, s, split=split, base=base, ret=ret) for s in range(3)]
     return recs
 

@@ -137,7 +137,7 @@ def test_lock_keeps_a_second_runner_out(tmp_path):
     job = JobSpec(method="oracle-full", split="extrapolation", seed=0, budget="smoke")
     with sw._job_lock(job, tmp_path) as got:
         assert got
-        assert sw.execute(json.loads(json.dumps(job.__dict__)), str(tmp_path), resume=False, attempt=1)["status"] == sw.BUSY
+        assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.BUSY
     assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.DONE
     assert sw.is_finished(job, tmp_path)
 

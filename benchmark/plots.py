@@ -98,7 +98,7 @@ def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | Non
     cells = _cells(records)
     methods = _methods(records)
     style = _colors(methods)
-    fig, axes = plt.subplots(len(cells), 2, figsize=(9, 3.2 * len(cells)), squeeze=False)
+    fig, axes = plt.subplots(len(cells), 2, figsize=(11, 3.4 * len(cells)), squeeze=False, layout="constrained")
     for row, ((domain, split), recs) in enumerate(cells.items()):
         for col, stat in enumerate(("average", "worst")):
             ax = axes[row, col]
@@ -121,9 +121,19 @@ def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | Non
             ax.set_ylabel("recovery error")
             ax.set_xticks(KS)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(f"Recovery error vs K — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return _save(fig, out)
+
+
+def _figure_legend(fig, axes) -> None:
+    """One legend for all panels (a method has the same colour everywhere), outside the plots."""
+    handles: dict[str, Any] = {}
+    for ax in np.ravel(axes):
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside right upper", fontsize=8)
 
 
 def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | None = None, k: int = 50,
@@ -140,7 +150,8 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
     cells = _cells(records)
     methods = _methods(records)
     style = _colors(methods)
-    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
+                             layout="constrained")
     for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
         for m in methods:
             mine = [r for r in recs if r["method"] == m]
@@ -155,7 +166,7 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
         ax.set_xlabel("normalised return (higher is better)")
         ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    _figure_legend(fig, axes)
     fig.suptitle(f"Recovery vs task performance — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return _save(fig, out)
 
@@ -426,7 +437,7 @@ def cmd_latent(args: argparse.Namespace) -> int:
 
 
 def cmd_pointmaze(args: argparse.Namespace) -> int:
-    path = plot_pointmaze(Path(args.checkpoint), Path(args.out) / f"pointmaze-{_stem(args.checkpoint)}.png",
+    path = plot_pointmaze(Path(args.checkpoint), Path(args.out) / f"fig2-{_stem(args.checkpoint)}.png",
                           n_trajectories=args.trajectories, extent=args.extent, resolution=args.resolution,
                           min_return=args.min_return, seed=args.seed)
     print(f"wrote {path}")

@@ -246,7 +246,7 @@ def _now() -> str:
 
 
 def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int, threads: int = 1,
-            return_record: bool = False) -> dict[str, Any]:
+            return_record: bool = False, force: bool = False) -> dict[str, Any]:
     """Run one job in the calling process and report what happened (never raises for a job's fault).
 
     This is what a local worker process or a Ray task runs. It takes the job's lock, re-checks that
@@ -262,7 +262,7 @@ def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int,
     with _job_lock(job, out_dir) as locked:
         if not locked:
             return {"status": BUSY, "wall_time_s": 0.0}
-        if is_finished(job, out_dir):
+        if is_finished(job, out_dir) and not force:
             return {"status": SKIPPED, "wall_time_s": 0.0}
         atomic_write_json(running_path(job, out_dir), {
             "job": asdict(job), "job_key": job.key(), "attempt": attempt, "resume": resume,
@@ -291,6 +291,7 @@ class _Pending:
     attempt: int
     resume: bool
     started: float = field(default_factory=time.monotonic)
+    force: bool = False
 
 
 def _describe_exit(code: int | None) -> str:
@@ -341,7 +342,7 @@ class _Slot:
         self.task = task
         task.started = time.monotonic()
         self.conn.send({"job_fields": asdict(task.job), "out": str(out), "resume": task.resume,
-                        "attempt": task.attempt})
+                        "attempt": task.attempt, "force": task.force})
 
     def kill(self) -> int | None:
         if self.proc is None:
@@ -487,7 +488,7 @@ class RayBackend:
         task.started = time.monotonic()
         ref = self._remote.options(num_cpus=self.cpus, num_gpus=self.gpus).remote(
             asdict(task.job), str(self.out), resume=task.resume, attempt=task.attempt,
-            threads=max(1, int(self.cpus)), return_record=True)
+            threads=max(1, int(self.cpus)), return_record=True, force=task.force)
         self.inflight[ref] = task
 
     def wait(self) -> list[tuple[_Pending, dict[str, Any]]]:
@@ -505,7 +506,7 @@ class RayBackend:
                 result = {"status": FAILED, "error": f"{type(exc).__name__}: {str(exc).strip()[:2000]}",
                           "traceback": None, "exit_code": None, "wall_time_s": time.monotonic() - task.started}
             record = result.pop("record", None)
-            if record is not None and not is_finished(task.job, self.out):
+            if record is not None and (task.force or not is_finished(task.job, self.out)):
                 atomic_write_json(task.job.record_path(self.out), record)
             finished.append((task, result))
         if self.timeout_s:
@@ -604,8 +605,12 @@ def sweep(
     address: str | None = None,
     timeout_s: float | None = None,
     progress: bool = True,
+    force: bool = False,
 ) -> SweepSummary:
-    """Run every unfinished job of ``jobs`` into ``out``; returns what happened to each."""
+    """Run every unfinished job of ``jobs`` into ``out``; returns what happened to each.
+
+    ``force`` re-runs finished jobs too, from scratch (a record's ``job_key`` covers the job's spec,
+    not the code or presets that produced it: re-run with ``force`` after changing those)."""
     from gsd_bench.runner import check_writable
 
     out = Path(out).resolve()
@@ -618,22 +623,22 @@ def sweep(
     for job in jobs:
         if job.key() in outcomes:
             continue
-        if is_finished(job, out):
+        if is_finished(job, out) and not force:
             outcomes[job.key()] = JobOutcome(job=job, status=SKIPPED, attempts=0, record_path=job.record_path(out))
         else:
             other = _read_json(job.record_path(out))
-            if other is not None:
+            if other is not None and other.get("job_key") != job.key():
                 print(f"note: {_show(job.record_path(out))} holds another job's record (budget "
                       f"{other.get('budget')}, overrides {other.get('overrides')}); this sweep replaces it",
                       file=sys.stderr)
             outcomes[job.key()] = JobOutcome(job=job, status="pending", attempts=0, record_path=job.record_path(out))
-            queue.append(_Pending(job=job, attempt=1, resume=False))
+            queue.append(_Pending(job=job, attempt=1, resume=False, force=force))
     slots = 0
     if queue:
         runner = _make_backend(backend, out, workers=workers, n_jobs=len(queue), cpus_per_job=cpus_per_job,
                                gpus_per_job=gpus_per_job, address=address, timeout_s=timeout_s)
         slots = runner.slots
-        _drive(queue, outcomes, out, retries, progress, runner)
+        _drive(queue, outcomes, out, retries, progress, runner, force=force)
     return SweepSummary(outcomes=list(outcomes.values()), out=out, backend=backend, workers=slots,
                         wall_time_s=time.perf_counter() - t0)
 
@@ -666,7 +671,7 @@ def _label(job: "JobSpec") -> str:
 
 
 def _drive(queue: deque[_Pending], outcomes: dict[str, JobOutcome], out: Path, retries: int,
-           progress: bool, backend) -> None:
+           progress: bool, backend, *, force: bool = False) -> None:
     from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
@@ -685,7 +690,8 @@ def _drive(queue: deque[_Pending], outcomes: dict[str, JobOutcome], out: Path, r
         while queue or backend.busy():
             while queue and backend.has_room():
                 task = queue.popleft()
-                task.resume = should_resume(task.job, out)
+                # --force starts over on the first attempt; a retry resumes what that attempt saved
+                task.resume = should_resume(task.job, out) and not (force and task.attempt == 1)
                 outcomes[task.job.key()].resumed |= task.resume
                 backend.submit(task)
             bar.update(bar_id, description=describe())
@@ -697,7 +703,7 @@ def _drive(queue: deque[_Pending], outcomes: dict[str, JobOutcome], out: Path, r
                     o.failure_path = _record_failure(task, result, out, final=False)
                     console.print(f"[yellow]retry[/] {_label(task.job)} (attempt {task.attempt} failed: "
                                   f"{result.get('error')})")
-                    queue.append(_Pending(job=task.job, attempt=task.attempt + 1, resume=False))
+                    queue.append(_Pending(job=task.job, attempt=task.attempt + 1, resume=False, force=force))
                     continue
                 if status == FAILED:
                     o.failure_path = _record_failure(task, result, out, final=True)
@@ -767,6 +773,8 @@ def add_parser(subparsers) -> None:
     s.add_argument("--out", default="results", help="results folder (default: results)")
     s.add_argument("--retries", type=int, default=1, help="retries of a failed job (default: 1)")
     s.add_argument("--timeout", type=float, metavar="SECONDS", help="kill a job attempt running longer than this")
+    s.add_argument("--force", action="store_true",
+                   help="re-run finished jobs too, from scratch (after changing code or presets)")
     s.add_argument("--dry-run", action="store_true", help="print the plan (run / resume / skip) and exit")
     s.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON to PATH")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -786,13 +794,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.dry_run:
         for job in jobs:
-            state = "skip" if is_finished(job, out) else ("resume" if should_resume(job, out) else "run")
+            state = "run" if args.force else (
+                "skip" if is_finished(job, out) else ("resume" if should_resume(job, out) else "run"))
             print(f"{state:6} {_label(job)}  key {job.key()}  → {job.record_path(out)}")
         return 0
     try:
         summary = sweep(jobs, out, backend=args.backend, workers=args.workers, retries=args.retries,
                         cpus_per_job=args.cpus_per_job, gpus_per_job=args.gpus_per_job, address=args.address,
-                        timeout_s=args.timeout, progress=not args.no_progress)
+                        timeout_s=args.timeout, progress=not args.no_progress, force=args.force)
     except SweepError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from exc
     print_summary(summary)

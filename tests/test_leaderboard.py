@@ -127,6 +127,17 @@ def test_regeneration_is_byte_identical_and_includes_figures(results, tmp_path):
     assert {p: p.read_bytes() for p in out.glob("*.*")} == first
 
 
+def test_checkpoint_figures_are_listed_with_their_command(results, tmp_path):
+    out = tmp_path / "boards"
+    (out / "figures").mkdir(parents=True)
+    (out / "figures" / "fig2-pointmaze-extrapolation-ig-condist-seed0.png").write_bytes(b"png")
+    lb.write_leaderboards(results, out, figures=False, records_label="recs", out_label="boards")
+    index = (out / "README.md").read_text()
+    assert "## Figures from checkpoints" in index and "## Figures from the records" not in index
+    assert ("gsd-bench plot pointmaze --checkpoint recs/pointmaze/extrapolation/ig-condist/seed0.ckpt "
+            "--out boards/figures") in index
+
+
 def test_bad_files_are_reported_not_counted(results):
     (results / "halfcheetah/interpolation/ig/seed9.json").write_text("{ truncated")
     atomic_write_json(results / "halfcheetah/interpolation/ig/seed8.json", {"hello": 1})

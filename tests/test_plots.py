@@ -145,7 +145,7 @@ def test_latent_plot(toy_checkpoints, tmp_path):
 def test_pointmaze_plot_via_cli(toy_checkpoints, tmp_path, capsys):
     ckpt = toy_checkpoints["LatentToy"]
     assert main(["plot", "pointmaze", "--checkpoint", str(ckpt), "--out", str(tmp_path), "--resolution", "25"]) == 0
-    (png,) = tmp_path.glob("pointmaze-*.png")
+    (png,) = tmp_path.glob("fig2-pointmaze-interpolation-*-seed0.png")
     assert_real_png(png, min_kb=30)
 
 

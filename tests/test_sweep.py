@@ -168,6 +168,10 @@ def test_local_sweep_then_idempotent(tmp_path):
     second = sw.sweep(jobs, tmp_path, workers=2, progress=False)
     assert len(second.skipped) == 4 and not second.done and not second.failed
     assert mtimes(tmp_path) == before
+    oracle = [j for j in jobs if j.method == "oracle-train"]
+    forced = sw.sweep(oracle, tmp_path, workers=1, progress=False, force=True)
+    assert len(forced.done) == 2 and not any(o.resumed for o in forced.done)
+    assert all(mtimes(tmp_path)[str(j.record_path(tmp_path))] > before[str(j.record_path(tmp_path))] for j in oracle)
 
 
 def test_failing_job_is_recorded_while_others_finish(tmp_path, toys):

@@ -17,11 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gsd_bench.runner import LoadedModel, load_checkpoint
 
 KS = (10, 20, 30, 40, 50)
 REFERENCE_STYLE = {"oracle-full": dict(color="0.2", linestyle=":"), "oracle-train": dict(color="0.55", linestyle=":")}
@@ -172,39 +173,6 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
 
 
 # ---------------------------------------------------------------------------- latent figures
-
-
-@dataclass
-class LoadedModel:
-    method: Any
-    job: Any
-    """The ``JobSpec`` the checkpoint was trained by."""
-    spec: Any
-    """The domain's ``DomainSpec``."""
-    task: Any
-
-
-def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> LoadedModel:
-    """Rebuild a trained method from ``…/seed<N>.ckpt`` (its ``job.json``, overrides and ``load``)."""
-    from gsd_bench import demos as demos_mod
-    from gsd_bench.plugins import make_method
-    from gsd_bench.runner import ConfigError, JobSpec, OutputError, apply_overrides, make_task, validate
-
-    checkpoint = Path(checkpoint)
-    job_file = checkpoint / "job.json"
-    if not job_file.exists():
-        raise OutputError(f"{checkpoint} is not a checkpoint folder (no job.json); pass a seed<N>.ckpt folder")
-    job = JobSpec(**json.loads(job_file.read_text()))
-    spec, _ = validate(job)
-    _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
-    method = make_method(job.method)
-    apply_overrides(method, job.method, job.overrides)
-    load = getattr(method, "load", None)
-    if not callable(load):
-        raise ConfigError(f"method {job.method!r} cannot load checkpoints (it has no load())")
-    task = make_task(spec, job.split, val_demos)
-    load(checkpoint, task)
-    return LoadedModel(method=method, job=job, spec=spec, task=task)
 
 
 def _latent_dim(model: LoadedModel) -> int:

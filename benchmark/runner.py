@@ -182,24 +182,43 @@ def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
     return True
 
 
-def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
-            command: list[str] | None = None) -> dict[str, Any]:
-    """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining."""
+@dataclass(frozen=True)
+class LoadedModel:
+    """A trained method rebuilt from its checkpoint folder."""
+
+    method: Any
+    job: JobSpec
+    """The job the checkpoint was trained by."""
+    spec: DomainSpec
+    task: Task
+
+
+def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> LoadedModel:
+    """Rebuild a trained method from ``…/seed<N>.ckpt`` (its ``job.json``, overrides and ``load``)."""
     checkpoint = Path(checkpoint)
     job_file = checkpoint / "job.json"
     if not job_file.exists():
         raise OutputError(f"{checkpoint} is not a checkpoint folder (no job.json); pass a seed<N>.ckpt folder")
     job = JobSpec(**json.loads(job_file.read_text()))
-    spec, budget = validate(job)
+    spec, _ = validate(job)
     _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
-    check_writable(job.run_dir(out))
     method = make_method(job.method)
     apply_overrides(method, job.method, job.overrides)
     load = getattr(method, "load", None)
     if not callable(load):
         raise ConfigError(f"method {job.method!r} cannot load checkpoints (it has no load())")
-    load(checkpoint, make_task(spec, job.split, val_demos))
-    return _score_and_write(job, spec, budget, method, out, 0.0, True, command)
+    task = make_task(spec, job.split, val_demos)
+    load(checkpoint, task)
+    return LoadedModel(method=method, job=job, spec=spec, task=task)
+
+
+def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
+            command: list[str] | None = None) -> dict[str, Any]:
+    """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining."""
+    model = load_checkpoint(checkpoint, demos_dir=demos_dir)
+    check_writable(model.job.run_dir(out))
+    budget = get_budget(model.spec, model.job.budget)
+    return _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command)
 
 
 def _score_and_write(job, spec, budget, method, out, fit_time, saved, command) -> dict[str, Any]:

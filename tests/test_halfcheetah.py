@@ -212,7 +212,8 @@ def test_collect_reports_x_position_and_return_in_range():
 
 def test_tracking_reward_formula():
     r = tracking_reward(np.array([2.0, 1.0]), np.array([2.0, 2.0]), np.array([[0.0] * 6, [1.0] * 6]))
-    assert r.tolist() == pytest.approx([1.0, 1.0 - 0.25 - 0.6])
+    assert r.tolist() == pytest.approx([1.0, 1.0 - 0.25 - 0.1])  # 0.1 × mean of the squared actions
+    assert tracking_reward(np.array([1.0]), np.array([2.0]), np.ones((1, 6)), 0.1)[0] == pytest.approx(0.15)
 
 
 # -- the expert as plain data ----------------------------------------------------------------------

@@ -1,9 +1,17 @@
 """The HalfCheetah expert: one SAC policy conditioned on a target forward velocity v*.
 
 Training (``train``, SB3 SAC, in ``halfcheetah_sac``) uses the authors' velocity-tracking reward
-1 − (v/v* − 1)² − 0.1‖a‖² (v = the step's forward velocity), v* resampled per episode from
+1 − (v/v* − 1)² − c · Σ a_i² (v = the step's forward velocity), v* resampled per episode from
 ``TRAIN_COMMANDS`` — wider than Ω = [0.5, 5.5] so that commands calibrated to hit Ω's ends stay
 inside the trained range. The policy sees the observation with ``(v* − 3) / 2.5`` appended.
+
+The action-cost weight c (``CTRL_COST_WEIGHT``) is 0.1 / 6, i.e. 0.1 × the *mean* squared action,
+not the 0.1 × sum that gymnasium's ctrl cost uses — a measured necessity: with 0.1 × sum the SAC
+expert (700k steps) topped out at 3.6 m/s whatever it was commanded. The tracking term's gain
+for speeding up, 2(v* − v)/v*² per m/s, falls as v* grows, while the policy's marginal action cost
+was ~0.13 per m/s at 3.6 m/s; the best speed v* − c′v*²/2 then peaks near 3.6 m/s (v* ≈ 7). A
+sixth of the cost moves that peak far above Ω's 5.5 m/s. (The authors' demos reached 4.87 m/s, so
+their effective action cost was lower than 0.1 × sum, too.)
 
 Shipping: the SB3 checkpoint is an internal training file. What ships is plain data, the greedy
 actor's weights in ``demos/halfcheetah/expert.safetensors`` (listed in the demos manifest with
@@ -32,17 +40,23 @@ from gsd_bench.domains.halfcheetah import DT, HORIZON, HalfCheetahEnv
 EXPERT_FILE = "halfcheetah/expert.safetensors"
 """Where the shipped expert lives, relative to the demos folder."""
 FORMAT = "gsd_bench/halfcheetah-expert/v1"
-TRAIN_COMMANDS = (0.3, 6.5)
+TRAIN_COMMANDS = (0.3, 8.0)
 """v* range (m/s) the expert is trained on."""
 COMMAND_CENTER, COMMAND_SCALE = 3.0, 2.5
 """The policy's extra input is (v* − COMMAND_CENTER) / COMMAND_SCALE."""
-CALIBRATION_COMMANDS = np.round(np.arange(0.3, 6.5 + 1e-9, 0.2), 6)
+CALIBRATION_COMMANDS = np.round(np.arange(0.3, 8.0 + 1e-9, 0.2), 6)
 """Commands at which the calibration curve is measured."""
 
 
-def tracking_reward(velocity: np.ndarray, command: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The authors' expert reward 1 − (v/v* − 1)² − 0.1‖a‖², per copy."""
-    return 1.0 - (velocity / command - 1.0) ** 2 - 0.1 * np.sum(np.square(actions), axis=-1)
+CTRL_COST_WEIGHT = 0.1 / 6
+"""c in the expert's reward: 0.1 × the mean of the 6 squared actions (see the module docstring)."""
+
+
+def tracking_reward(
+    velocity: np.ndarray, command: np.ndarray, actions: np.ndarray, ctrl_cost_weight: float = CTRL_COST_WEIGHT
+) -> np.ndarray:
+    """The expert's reward 1 − (v/v* − 1)² − c · Σ a_i², per copy."""
+    return 1.0 - (velocity / command - 1.0) ** 2 - ctrl_cost_weight * np.sum(np.square(actions), axis=-1)
 
 
 def policy_input(obs: np.ndarray, command: np.ndarray) -> np.ndarray:

@@ -6,6 +6,10 @@ torch on one thread. ``out_dir`` holds the training checkpoint (``sac.zip`` + re
 SB3's own pickled formats, internal to training only), SB3's CSV log, ``train_log.jsonl`` (an
 evaluation of the greedy actor at every checkpoint) and ``expert_raw.safetensors`` (the exported
 greedy actor, uncalibrated). A killed run continues from its last checkpoint with ``resume``.
+
+``reward.json`` records the action-cost weight the replay buffer's rewards were computed with; a
+run resumed under a different ``CTRL_COST_WEIGHT`` relabels the buffer exactly (the reward is
+linear in that weight: r' = r + (c_old − c_new) Σ a_i²) and carries on.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from gsd_bench.domains.halfcheetah import ACT_DIM, DT, HORIZON, OBS_DIM, HalfCheetahEnv
 from gsd_bench.experts.halfcheetah import (
+    CTRL_COST_WEIGHT,
     TRAIN_COMMANDS,
     VelocityExpert,
     measure_velocities,
@@ -39,7 +44,9 @@ NUM_ENVS = 16
 GRADIENT_STEPS = 8
 NET_ARCH = [100, 100]
 CHECKPOINT_EVERY = 50_000
-EVAL_COMMANDS = np.array([0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 5.5, 6.5])
+EVAL_COMMANDS = np.array([0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 5.5, 6.5, 8.0])
+LEGACY_CTRL_COST_WEIGHT = 0.1
+"""The weight assumed for a checkpoint without ``reward.json`` (runs before it was recorded)."""
 
 
 class VelocityTrackingVecEnv(VecEnv):
@@ -157,6 +164,7 @@ class _Checkpoints(BaseCallback):
         self.last_ckpt = self.num_timesteps
         model: SAC = self.model  # type: ignore[assignment]
         _atomic(lambda p: model.save_replay_buffer(p), self.out_dir / "replay_buffer.pkl")
+        _write_reward_config(self.out_dir)  # right after the buffer whose rewards it describes
         _atomic(lambda p: model.save(p), self.out_dir / "sac.zip")
         meta = {"trained_steps": str(self.num_timesteps), "seed": str(self.seed), "net_arch": ",".join(map(str, NET_ARCH))}
         raw = export_actor(model, self.out_dir / "expert_raw.safetensors", meta)
@@ -176,6 +184,22 @@ class _Checkpoints(BaseCallback):
             f"step {row['steps']}: |v − v*| (train) {row['train_abs_velocity_error']}, "
             f"eval v* {row['eval_command']} -> v {row['eval_velocity']} flipped {row['eval_flipped']}"
         )
+
+
+def _write_reward_config(out_dir: Path) -> None:
+    (out_dir / "reward.json").write_text(json.dumps({"ctrl_cost_weight": CTRL_COST_WEIGHT}) + "\n")
+
+
+def _relabel_rewards(model: SAC, out_dir: Path, console: Console) -> None:
+    """Make the loaded replay buffer's rewards use ``CTRL_COST_WEIGHT`` (see module docstring)."""
+    cfg = out_dir / "reward.json"
+    old = json.loads(cfg.read_text())["ctrl_cost_weight"] if cfg.exists() else LEGACY_CTRL_COST_WEIGHT
+    if old == CTRL_COST_WEIGHT:
+        return
+    buf = model.replay_buffer
+    rows = buf.buffer_size if buf.full else buf.pos
+    buf.rewards[:rows] += (old - CTRL_COST_WEIGHT) * np.sum(np.square(buf.actions[:rows]), axis=-1)
+    console.log(f"relabelled {rows * buf.n_envs} buffered rewards: action-cost weight {old} -> {CTRL_COST_WEIGHT}")
 
 
 def _new_model(env: VelocityTrackingVecEnv, seed: int) -> SAC:
@@ -203,6 +227,7 @@ def train_sac(out_dir: Path, *, total_steps: int, seed: int, resume: bool) -> Pa
         model.set_env(env)
         if buf.exists():
             model.load_replay_buffer(buf)
+            _relabel_rewards(model, out_dir, console)
         console.log(f"resuming {ckpt} at {model.num_timesteps} steps (replay buffer {model.replay_buffer.size()})")
     else:
         env = VelocityTrackingVecEnv(NUM_ENVS, seed)

@@ -33,7 +33,7 @@ from torch import nn
 from gsd_bench.api import Behaviors, Budget, RunContext, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods import configs
-from gsd_bench.methods.blocks import demo_tensors, mlp, observation_normaliser
+from gsd_bench.methods.blocks import adam, demo_tensors, mlp, observation_normaliser
 from gsd_bench.methods.decoder import GaussianDecoder, decoder_step, infer_demo_latents
 from gsd_bench.methods.discriminators import imitation_reward
 from gsd_bench.methods.ppo import (GaussianPolicy, PPOConfig, Rollout, bc_warmstart, bc_weight, collect_rollout,
@@ -173,7 +173,7 @@ class OnlineImitation:
         """Keep ``module`` (and an Adam optimiser over it when ``lr`` is given) for saving."""
         self.nets[name] = module
         if lr is not None:
-            self.opts[name] = torch.optim.Adam(module.parameters(), lr=lr)
+            self.opts[name] = adam(module.parameters(), lr=lr)
         return module
 
     def make_decoder(self, sa_dim: int) -> GaussianDecoder:

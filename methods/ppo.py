@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from gsd_bench.api import BatchedEnv
-from gsd_bench.methods.blocks import mlp, sample_rows
+from gsd_bench.methods.blocks import adam, mlp, sample_rows
 
 __all__ = [
     "PPOConfig", "GaussianPolicy", "Rollout", "collect_rollout", "gae", "ppo_update",
@@ -97,10 +97,10 @@ class GaussianPolicy(nn.Module):
         return (self.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
 
 
-def make_optimizer(policy: nn.Module, value: nn.Module, cfg: PPOConfig) -> torch.optim.Adam:
-    return torch.optim.Adam([
-        {"params": policy.parameters(), "weight_decay": cfg.policy_weight_decay},
-        {"params": value.parameters(), "weight_decay": 0.0},
+def make_optimizer(policy: nn.Module, value: nn.Module, cfg: PPOConfig) -> torch.optim.Optimizer:
+    return adam([
+        {"params": list(policy.parameters()), "weight_decay": cfg.policy_weight_decay},
+        {"params": list(value.parameters()), "weight_decay": 0.0},
     ], lr=cfg.policy_lr)
 
 
@@ -202,7 +202,7 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
             loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * policy.entropy()
             bc_loss = torch.zeros(())
             if bc is not None and bc[2] > 0:
-                j = sample_rows(len(bc[0]), mb, gen)
+                j = sample_rows(len(bc[0]), min(mb, len(bc[0])), gen)
                 bc_loss = -policy.log_prob(bc[0][j], bc[1][j]).mean()
                 loss = loss + bc[2] * bc_loss
             opt.zero_grad(set_to_none=True)
@@ -223,7 +223,7 @@ def bc_warmstart(policy: GaussianPolicy, x: torch.Tensor, acts: torch.Tensor, *,
                  minibatch: int, gen: torch.Generator) -> float:
     """Fit the policy mean to demo actions (MSE, i.e. the NLL at a fixed std); the log-std keeps
     its initial value so that online exploration starts as configured. Returns the final MSE."""
-    opt = torch.optim.Adam(policy.body.parameters(), lr=lr)
+    opt = adam(policy.body.parameters(), lr=lr)
     loss = torch.zeros(())
     mb = min(minibatch, len(x))
     for _ in range(steps):

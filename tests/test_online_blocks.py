@@ -226,3 +226,52 @@ def test_ppobc_weight_halves_every_halflife():
     assert bc_weight(cfg, 0.1) == pytest.approx(0.1)
     assert bc_weight(cfg, 0.3) == pytest.approx(0.025)
     assert bc_weight(PPOConfig(), 0.5) == 0.0
+
+
+# --------------------------------------------------------------------------- reward composition
+class FirstColumn(nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[:, 0]
+
+
+class LastColumn(nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[:, -1]
+
+
+class SecondColumnLogQ:
+    def log_prob(self, z: torch.Tensor, sa: torch.Tensor) -> torch.Tensor:
+        return sa[:, 1]
+
+
+def policy_batch(sa: torch.Tensor, z: torch.Tensor):
+    from gsd_bench.methods.online import PolicyBatch
+
+    n = len(sa)
+    return PolicyBatch(sa=sa, z=z, x=torch.zeros(n, 4), raw=torch.zeros(n, 1), next_obs=torch.zeros(n, 1),
+                       demo_latents=torch.zeros(1, 2), progress=0.0)
+
+
+def test_reward_is_softplus_of_the_logit_plus_one_minus_lambda_i_times_clipped_log_q():
+    from gsd_bench.methods.ig import IG
+
+    m = IG()
+    m.set_overrides({"lambda_i": "0.7", "dec_reward_low": "-2", "dec_reward_high": "1"})
+    m.nets = {"disc": FirstColumn(), "decoder": SecondColumnLogQ()}
+    sa = torch.tensor([[0.0, 0.5], [2.0, -5.0], [-1.0, 3.0]])
+    r = m.rewards(policy_batch(sa, torch.zeros(3, 2)))
+    expected = torch.log1p(torch.exp(sa[:, 0])) + 0.3 * torch.tensor([0.5, -2.0, 1.0])
+    assert torch.allclose(r, expected, atol=1e-6)
+
+
+def test_conditioned_methods_reward_with_the_policys_own_latent():
+    from gsd_bench.methods.gsd import GSD
+    from gsd_bench.methods.ig_con import IGCon
+
+    for cls in (IGCon, GSD):
+        m = cls()
+        m.set_overrides({"lambda_i": "1.0"})  # imitation term only
+        m.nets = {"disc": LastColumn(), "decoder": SecondColumnLogQ()}
+        z = torch.tensor([[0.0, -3.0], [0.0, 4.0]])
+        r = m.rewards(policy_batch(torch.zeros(2, 2), z))
+        assert torch.allclose(r, torch.log1p(torch.exp(z[:, 1])), atol=1e-6), cls.__name__

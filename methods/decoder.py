@@ -24,7 +24,8 @@ class GaussianDecoder(nn.Module):
     """q(z | s, a) = N(μ(s⊕a), diag σ(s⊕a)²); ``lipschitz_scale`` = λ_C makes μ and log σ
     λ_C-Lipschitz in s⊕a (None: unconstrained)."""
 
-    def __init__(self, inp: int, latent_dim: int, hidden: Sequence[int], *, lipschitz_scale: float | None = None) -> None:
+    def __init__(self, inp: int, latent_dim: int, hidden: Sequence[int], *,
+                 lipschitz_scale: float | None = None) -> None:
         super().__init__()
         wrap = spectral_norm if lipschitz_scale is not None else (lambda m: m)
         layers: list[nn.Module] = []

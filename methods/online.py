@@ -395,7 +395,8 @@ class _Reporter:
         if ctx.progress:
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.progress = Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+            self.progress = Progress(TextColumn("[bold]train"), BarColumn(),
+                                     TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                                      TextColumn("{task.fields[rate]:,.0f} steps/s"), TimeRemainingColumn(),
                                      TextColumn("{task.fields[info]}"))
             self.progress.start()

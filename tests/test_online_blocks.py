@@ -151,7 +151,8 @@ def test_gradient_penalty_of_a_linear_discriminator():
     # ∇_x (w·x + c) = w everywhere, ‖w‖ = 5, so the two-sided penalty is (5 − 1)² = 16 at any interpolate
     gp = gradient_penalty(Linear([3.0, 4.0], 1.0), torch.randn(32, 2), torch.randn(32, 2), gen())
     assert float(gp) == pytest.approx(16.0)
-    assert float(gradient_penalty(Linear([0.6, 0.8], 0.0), torch.randn(8, 2), torch.randn(8, 2), gen())) == pytest.approx(0.0, abs=1e-12)
+    unit = gradient_penalty(Linear([0.6, 0.8], 0.0), torch.randn(8, 2), torch.randn(8, 2), gen())
+    assert float(unit) == pytest.approx(0.0, abs=1e-12)  # ‖w‖ = 1: no penalty
 
 
 def test_bce_and_reward_from_logits():

@@ -29,7 +29,8 @@ def test_gsd_quick_reaches_the_goal_far_more_often_than_an_untrained_policy(tmp_
     untrained.set_overrides({"bc_warmstart_steps": "0"})
     untrained.fit(make_task(spec, "extrapolation", val), train,
                   budget=Budget(tier="smoke", env_steps=25, pool_size=1500), seed=0)
-    before = evaluate_pool(spec, "extrapolation", untrained.behaviors(1500, seed=0), 1500, seed=0, who="untrained").metrics
+    pool = untrained.behaviors(1500, seed=0)
+    before = evaluate_pool(spec, "extrapolation", pool, 1500, seed=0, who="untrained").metrics
     # ... and a quick-tier GSD run
     trained = run(JobSpec(method="gsd", budget="quick"), tmp_path, progress=False)
 

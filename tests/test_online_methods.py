@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -18,7 +16,8 @@ ONLINE = ["ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "gsd"]
 PRESET_DOMAINS = ["pointmaze", "halfcheetah", "drivelaneshift", "fetchpickplace"]
 SPLITS = ["interpolation", "extrapolation"]
 FAST = {"bc_warmstart_steps": "50"}
-NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary", "env_steps")
+NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
+           "env_steps")
 
 
 # --------------------------------------------------------------------------- configs and presets

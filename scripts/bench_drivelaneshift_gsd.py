@@ -1,0 +1,148 @@
+"""Env steps/s of the whole GSD training loop on DriveLaneshift, and the paper budget's projection.
+
+Runs ``GSD.fit`` on DriveLaneshift (extrapolation split, seed 0) with the domain's preset
+(``methods/presets/drivelaneshift.json``: update interval 1000 = 20 env copies × 50 steps, PPOBC,
+BC warm start) for a fixed number of env steps, i.e. everything the loop does: batched rollouts,
+discriminator, decoder (with the GSD constraint), rewards, GAE and the PPO(BC) epochs. Prints
+the rate of the online loop (warm start excluded), the warm start's one-off seconds, a per-phase
+breakdown, and the projected wall time of the paper budget (5e6 env steps) and of the quick tier
+(5e5), each = warm start + steps / loop rate (training only; evaluation of the 1500-behaviour
+pool is a few seconds on this domain and is not included). Each figure is given twice: from wall
+time, and from this process's CPU time (the learner runs on one torch thread, so CPU time is what
+one uncontended core would take — the robust figure on a machine shared with other jobs).
+
+    python scripts/bench_drivelaneshift_gsd.py [--steps 200000] [--split extrapolation]
+        [--set key=value ...] [--profile out.prof] [--json out.json]
+
+``--profile`` also writes a cProfile of the fit (view with ``python -m pstats`` or snakeviz).
+Timings on a shared machine vary; the script reports the machine's load average alongside.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections import defaultdict
+
+from gsd_bench import demos
+from gsd_bench.domains import get_domain
+from gsd_bench.runner import get_budget, make_task
+
+PAPER_STEPS = 5_000_000
+TARGET_S = 15 * 60
+
+
+def bench(steps: int, split: str, overrides: dict[str, str], profile: str | None) -> dict:
+    from gsd_bench.methods import online
+    from gsd_bench.methods.gsd import GSD
+
+    spec = get_domain("drivelaneshift")
+    train, val = demos.load("drivelaneshift").split(split)
+    quick = get_budget(spec, "quick")
+    budget = type(quick)(tier="bench", env_steps=steps, pool_size=quick.pool_size)
+    method = GSD()
+    if overrides:
+        method.set_overrides(overrides)
+    phases: dict[str, float] = defaultdict(float)
+    cpu: dict[str, float] = defaultdict(float)
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = fn(*args, **kwargs)
+            phases[name] += time.perf_counter() - t0
+            cpu[name] += time.process_time() - c0
+            return out
+        return wrapper
+
+    patches = {"collect_rollout": online.collect_rollout, "ppo_update": online.ppo_update,
+               "infer_demo_latents": online.infer_demo_latents}
+    for name, fn in patches.items():
+        setattr(online, name, timed(name, fn))
+    method._warm_start = timed("bc_warmstart", method._warm_start)
+    method.update_discriminator = timed("discriminator", method.update_discriminator)
+    method.update_decoder = timed("decoder", method.update_decoder)
+    method.rewards = timed("rewards", method.rewards)
+    prof = None
+    if profile:
+        import cProfile
+
+        prof = cProfile.Profile()
+    try:
+        import torch
+
+        torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # its first construction imports torch._dynamo (~3 s)
+
+        t0, c0 = time.perf_counter(), time.process_time()
+        if prof:
+            prof.enable()
+        method.fit(make_task(spec, split, val), train, budget=budget, seed=0)
+        if prof:
+            prof.disable()
+        wall, cpu_total = time.perf_counter() - t0, time.process_time() - c0
+    finally:
+        for name, fn in patches.items():
+            setattr(online, name, fn)
+    if prof:
+        prof.dump_stats(profile)
+    warm = phases.get("bc_warmstart", 0.0)
+    loop = wall - warm
+    rate = method.env_steps_used / loop
+    warm_cpu = cpu.get("bc_warmstart", 0.0)
+    loop_cpu = cpu_total - warm_cpu
+    rate_cpu = method.env_steps_used / loop_cpu
+    accounted = sum(v for k, v in phases.items() if k != "bc_warmstart")
+    phases["other (GAE, values, batch, loop)"] = loop - accounted
+    cpu["other (GAE, values, batch, loop)"] = loop_cpu - sum(v for k, v in cpu.items() if k != "bc_warmstart")
+    cfg = method.cfg
+    return {
+        "split": split, "env_steps": method.env_steps_used, "wall_s": wall, "warmstart_s": warm,
+        "loop_s": loop, "loop_steps_per_s": rate, "fit_steps_per_s": method.env_steps_used / wall,
+        "num_envs": cfg.update_interval // spec.horizon, "iterations": method.env_steps_used // cfg.update_interval,
+        "phases_s": dict(phases),
+        "projected_paper_s": warm + PAPER_STEPS / rate, "projected_quick_s": warm + quick.env_steps / rate,
+        # CPU seconds of this process: what one uncontended core would take (the learner runs
+        # on one torch thread), robust to other jobs sharing the machine
+        "cpu_s": cpu_total, "warmstart_cpu_s": warm_cpu, "loop_cpu_s": loop_cpu,
+        "loop_steps_per_cpu_s": rate_cpu, "phases_cpu_s": dict(cpu),
+        "projected_paper_cpu_s": warm_cpu + PAPER_STEPS / rate_cpu,
+        "projected_quick_cpu_s": warm_cpu + quick.env_steps / rate_cpu,
+        "target_paper_s": TARGET_S, "loadavg_1m_before_after": None,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=200_000)
+    ap.add_argument("--split", default="extrapolation", choices=["extrapolation", "interpolation"])
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="GSD config override")
+    ap.add_argument("--profile", help="write a cProfile of the fit here")
+    ap.add_argument("--json", help="also write the numbers here")
+    args = ap.parse_args()
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    load0 = os.getloadavg()[0]
+    out = bench(args.steps, args.split, overrides, args.profile)
+    out["loadavg_1m_before_after"] = [load0, os.getloadavg()[0]]
+    out["cpus"] = os.cpu_count()
+    for k, v in out.items():
+        if k in ("phases_s", "phases_cpu_s"):
+            total = out["wall_s" if k == "phases_s" else "cpu_s"]
+            unit = "s" if k == "phases_s" else "cpu-s"
+            for name, s in sorted(v.items(), key=lambda kv: -kv[1]):
+                print(f"  phase {name:34s} {s:9.2f} {unit}  ({s / total:5.1%})")
+        else:
+            print(f"{k:40s} {f'{v:,.2f}' if isinstance(v, float) else v}")
+    for key, what in (("projected_paper_s", "wall clock, as measured"),
+                      ("projected_paper_cpu_s", "one uncontended core, from CPU time")):
+        verdict = "under" if out[key] < TARGET_S else "OVER"
+        print(f"paper budget (5e6 steps), {what}: {out[key] / 60:.1f} min projected, {verdict} the "
+              f"{TARGET_S // 60}-minute target")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -123,12 +123,16 @@ def recovery_columns(prefix: str, key: str, *, paper: bool) -> list[Column]:
             for stat in ("average", "worst") for k in KS]
 
 
+# Extra metrics that count failures; every other extra metric (success, shift rates) is better high.
+LOWER_IS_BETTER_EXTRAS = frozenset({"crash_rate", "offroad_rate"})
+
+
 def main_columns(extras: list[str]) -> list[Column]:
     cols = recovery_columns("test", "recovery_error", paper=True)
     cols.append(Column("normalized_return", "return", lambda r: r.get("normalized_return"), lower_is_better=False))
     for name in extras:
         cols.append(Column(name, name.replace("_", " "), lambda r, n=name: r.get("extra_metrics", {}).get(n),
-                           lower_is_better=False))
+                           lower_is_better=name in LOWER_IS_BETTER_EXTRAS))
     cols.append(Column("env_steps", "env steps", lambda r: r.get("env_steps"), kind="count"))
     cols.append(Column("wall_time_s", "wall s", lambda r: r.get("wall_time_s"), kind="seconds"))
     return cols

@@ -119,10 +119,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_train_expert(args: argparse.Namespace) -> int:
     from gsd_bench.experts import TRAINERS
 
-    if args.domain not in TRAINERS:
-        print(f"gsd-bench: error: no trainable expert for {args.domain!r} (scripted experts need no "
-              f"training); trainable: {', '.join(TRAINERS)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     module, attr = TRAINERS[args.domain].split(":")
     train = getattr(importlib.import_module(module), attr)
     path = train(Path(args.out), total_steps=args.steps, seed=args.seed, resume=args.resume)
@@ -157,8 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     s.set_defaults(func=cmd_evaluate)
 
+    from gsd_bench.experts import TRAINERS  # lazy strings only: nothing heavy is imported here
+
     s = sub.add_parser("train-expert", help="train a learned expert (HalfCheetah's SAC)")
-    s.add_argument("--domain", required=True, choices=domain_ids())
+    s.add_argument("--domain", required=True, choices=sorted(TRAINERS))
     s.add_argument("--out", default="runs/expert", help="training folder (checkpoints, logs)")
     s.add_argument("--steps", type=int, default=1_000_000, help="total environment steps")
     s.add_argument("--seed", type=int, default=0)

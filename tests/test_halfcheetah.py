@@ -299,9 +299,19 @@ def test_shipped_demos_regenerate_bit_identically():
     assert np.all(np.diff(ds.omega_measured.reshape(5, 5).mean(axis=1)) > 0.5)
 
 
-@pytest.mark.slow
-def test_shipped_expert_tracks_desired_velocities():
-    expert = load_shipped_expert()
-    table = accuracy(expert, np.array([0.5, 1.0, 2.5, 4.0, 5.5]), episodes=5, seed=2024)
+def _check_accuracy(targets):
+    table = accuracy(load_shipped_expert(), targets, episodes=5, seed=2024)
     assert np.abs(table["error"]).max() <= 0.15, json.dumps({k: np.asarray(v).tolist() for k, v in table.items()})
     assert table["flipped_fraction"].max() == 0.0  # a forward running gait, never on its back
+
+
+def test_shipped_expert_tracks_desired_velocities():
+    if not _shipped(EXPERT_FILE):
+        return
+    _check_accuracy(np.array([0.5, 1.0, 2.5, 4.0, 5.5]))
+
+
+@pytest.mark.slow
+def test_shipped_expert_accuracy_table_over_omega():
+    # The bar: 21 desired velocities across Ω, 5 episodes each, all within 0.15 m/s.
+    _check_accuracy(np.linspace(0.5, 5.5, 21))

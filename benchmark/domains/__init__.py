@@ -9,6 +9,7 @@ from gsd_bench.domains.base import DomainSpec
 
 DOMAINS: dict[str, str] = {
     "pointmaze": "gsd_bench.domains.pointmaze:SPEC",
+    "halfcheetah": "gsd_bench.domains.halfcheetah:SPEC",
     "drivelaneshift": "gsd_bench.domains.drivelaneshift:SPEC",
 }
 

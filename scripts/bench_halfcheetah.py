@@ -50,9 +50,14 @@ def raw_rollout_rate(n: int, steps: int, seed: int, nthread: int) -> float:
     pool = mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0)
     nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS.value)
     state = np.zeros((n, nstate))
-    state[:, 1:10] = model.qpos0
+    start = HalfCheetahEnv(n, seed)
+    start.reset(seed=seed)  # the same initial states as ours: contacts, hence cost, are alike
+    state[:, 1:10], state[:, 10:] = start.qpos, start.qvel
+    start.close()
     out = np.empty((n, FRAME_SKIP, nstate))
-    ctrl = np.random.default_rng(seed).uniform(-1, 1, (8, n, FRAME_SKIP, 6))
+    # One random action per env step, held for its 5 substeps, exactly as ours receives them.
+    acts = np.random.default_rng(seed).uniform(-1, 1, (8, n, 6)).astype(np.float32).astype(np.float64)
+    ctrl = np.ascontiguousarray(np.repeat(acts[:, :, None, :], FRAME_SKIP, axis=2))
     models = [model] * n
     calls = max(1, steps // n)
     t0 = time.perf_counter()

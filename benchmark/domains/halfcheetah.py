@@ -28,6 +28,9 @@ Protocol (DESIGN §3):
 - factor ω: mean forward velocity (x_T − x_0) / (T · dt); ``info["x_position"]`` carries x,
   which the observation omits. Ω = [0.5, 5.5] (interval means 1, 2, 3, 4, 5 m/s).
 - stochastic resets: 5 episodes per behaviour.
+- budgets: the paper's 15M env steps and a 1500-behaviour pool at ``paper``; ``quick`` keeps 1M
+  steps but a 500-behaviour pool, because a 1500 × 5-episode evaluation is 7.5M env steps
+  (measured: 130 s on an idle 2-core machine, ~270 s under load; 500 × 5 takes a third of that).
 - expert: one SAC policy conditioned on a target velocity (``gsd_bench.experts.halfcheetah``);
   its shipped weights are plain data (``demos/halfcheetah/expert.safetensors``). Commanded
   velocities come out slightly off target, so ``demo_omegas`` inverts the expert's measured

@@ -234,7 +234,9 @@ def _job_lock(job: "JobSpec", out: Path) -> Iterator[bool]:
 
 
 def _limit_threads(threads: int) -> None:
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    # GSD_BENCH_SIM_THREADS: a simulator's thread pool (HalfCheetah) gets the job's CPUs too, so
+    # N workers on N cores do not each start one thread per core
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "GSD_BENCH_SIM_THREADS"):
         os.environ[var] = str(threads)
     import torch
 

@@ -16,6 +16,9 @@ from torch import nn
 
 from gsd_bench.types import Trajectory
 
+STD_FLOOR = 1e-3
+"""Demo-state standard deviations below this count as constant features (see observation_normaliser)."""
+
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
@@ -83,9 +86,14 @@ def demo_tensors(demos: Sequence[Trajectory], shift: np.ndarray, scale: np.ndarr
 
 def observation_normaliser(demos: Sequence[Trajectory], enabled: bool) -> tuple[np.ndarray, np.ndarray]:
     """(shift, scale) from the demos' states when ``enabled`` (Table 2 "Observation norm. (w/
-    demos.)"), else the identity."""
+    demos.)"), else the identity.
+
+    A feature the demos (almost) never vary (std < ``STD_FLOOR``, e.g. the other car's heading in
+    DriveLaneshift) is only centred, not divided: dividing by its ~0 std would turn the learner's
+    first off-demo deviation into an input of size 1e6 and saturate the first layer."""
     obs_dim = demos[0].obs.shape[1]
     if not enabled:
         return np.zeros(obs_dim, np.float32), np.ones(obs_dim, np.float32)
     states = np.concatenate([d.obs for d in demos]).astype(np.float64)
-    return states.mean(axis=0).astype(np.float32), (states.std(axis=0) + 1e-6).astype(np.float32)
+    std = states.std(axis=0)
+    return states.mean(axis=0).astype(np.float32), np.where(std < STD_FLOOR, 1.0, std).astype(np.float32)

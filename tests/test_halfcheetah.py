@@ -104,10 +104,13 @@ def test_free_running_trajectory_matches_gymnasium_until_chaos(seed):
 
 
 def test_batched_threaded_copies_are_independent_and_equal_to_single_copies():
-    # Given 8 copies in different states, stepping them together on 2 threads equals stepping
-    # each alone without threads.
-    n = 8
+    # Given enough copies in different states that 2 threads are used, stepping them together
+    # equals stepping each alone without threads.
+    from gsd_bench.domains.halfcheetah import MIN_COPIES_PER_THREAD
+
+    n = 2 * MIN_COPIES_PER_THREAD
     batch = HalfCheetahEnv(n, nthread=2)
+    assert batch._chunk < n  # the thread pool is in use
     batch.reset(seed=5)
     q0, v0 = batch.qpos, batch.qvel
     acts = _actions(11, 30, n)

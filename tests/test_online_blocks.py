@@ -276,3 +276,19 @@ def test_conditioned_methods_reward_with_the_policys_own_latent():
         z = torch.tensor([[0.0, -3.0], [0.0, 4.0]])
         r = m.rewards(policy_batch(torch.zeros(2, 2), z))
         assert torch.allclose(r, torch.log1p(torch.exp(z[:, 1])), atol=1e-6), cls.__name__
+
+
+# --------------------------------------------------------------------------- observation norm.
+def test_observation_normaliser_standardises_varying_features_and_only_centres_constant_ones():
+    from gsd_bench.methods.blocks import STD_FLOOR, observation_normaliser
+    from gsd_bench.types import Trajectory
+
+    rng = np.random.default_rng(0)
+    obs = np.stack([rng.normal(100.0, 30.0, 11), np.full(11, 0.5), 0.5 + rng.normal(0, STD_FLOOR / 10, 11)], 1)
+    demo = Trajectory(obs=obs.astype(np.float32), acts=np.zeros((10, 1), np.float32))
+    shift, scale = observation_normaliser([demo], enabled=True)
+    normed = (obs - shift) / scale
+    assert abs(normed[:, 0].mean()) < 1e-5 and abs(normed[:, 0].std() - 1) < 1e-5
+    assert scale[1] == scale[2] == 1.0 and np.allclose(normed[:, 1:], obs[:, 1:] - obs[:, 1:].mean(0), atol=1e-6)
+    off, unit = observation_normaliser([demo], enabled=False)
+    assert not off.any() and (unit == 1).all()

@@ -71,6 +71,10 @@ def load_model() -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(model_path())
 
 
+MIN_COPIES_PER_THREAD = 8
+"""Fewer copies than this per thread step on one thread (the pool's hand-off costs more than it saves)."""
+
+
 def default_threads() -> int:
     """Simulator threads: the CPUs this process may use, overridable by ``GSD_BENCH_SIM_THREADS``."""
     env = os.environ.get("GSD_BENCH_SIM_THREADS")
@@ -95,8 +99,9 @@ class HalfCheetahEnv:
         if self.model.nq != NQ or self.model.nv != NV or self.model.nu != ACT_DIM:
             raise RuntimeError(f"unexpected HalfCheetah model sizes in {model_path()}")
         self.nthread = default_threads() if nthread is None else int(nthread)
-        # Threads only pay off with enough copies per thread; one thread means no pool at all.
-        threads = self.nthread if (self.nthread > 1 and n >= 2 * self.nthread) else 0
+        # Threads only pay off with enough copies per thread (measured: 10 copies step in 0.33 ms
+        # on 2 threads vs 0.31 ms on one, 20 copies in 0.49 vs 0.60 ms); one thread means no pool.
+        threads = self.nthread if (self.nthread > 1 and n >= MIN_COPIES_PER_THREAD * self.nthread) else 0
         self._pool = mujoco.rollout.Rollout(nthread=threads)
         self._datas = [mujoco.MjData(self.model) for _ in range(max(1, threads))]
         self._models = [self.model] * n

@@ -1,17 +1,19 @@
-"""Env steps/s of the whole GSD training loop on DriveLaneshift, and the paper budget's projection.
+"""Env steps/s of the whole GSD training loop on one domain, and the paper budget's projection.
 
-Runs ``GSD.fit`` on DriveLaneshift (extrapolation split, seed 0) with the domain's preset
-(``methods/presets/drivelaneshift.json``: update interval 1000 = 20 env copies × 50 steps, PPOBC,
-BC warm start) for a fixed number of env steps, i.e. everything the loop does: batched rollouts,
-discriminator, decoder (with the GSD constraint), rewards, GAE and the PPO(BC) epochs. Prints
-the rate of the online loop (warm start excluded), the warm start's one-off seconds, a per-phase
-breakdown, and the projected wall time of the paper budget (5e6 env steps) and of the quick tier
-(5e5), each = warm start + steps / loop rate (training only; evaluation of the 1500-behaviour
-pool is a few seconds on this domain and is not included). Each figure is given twice: from wall
+Runs ``GSD.fit`` (extrapolation split, seed 0) with the domain's preset
+(``methods/presets/<domain>.json``; e.g. DriveLaneshift: update interval 1000 = 20 env copies ×
+50 steps, PPOBC, BC warm start; HalfCheetah: update interval 10,000 = 10 copies × 1000 steps) for
+a fixed number of env steps, i.e. everything the loop does: batched rollouts, discriminator,
+decoder (with the GSD constraint), rewards, GAE and the PPO(BC) epochs. Prints the rate of the
+online loop (warm start excluded), the warm start's one-off seconds, a per-phase breakdown, and
+the projected wall time of the domain's paper budget (DriveLaneshift 5e6 env steps, target 15
+min; HalfCheetah 1.5e7, target 45 min) and of its quick tier, each = warm start + steps / loop
+rate (training only; the evaluation of the behaviour pool is timed by the domain's own benchmark
+script and is not included). Each figure is given twice: from wall
 time, and from this process's CPU time (the learner runs on one torch thread, so CPU time is what
 one uncontended core would take — the robust figure on a machine shared with other jobs).
 
-    python scripts/bench_drivelaneshift_gsd.py [--steps 200000] [--split extrapolation]
+    python scripts/bench_gsd_loop.py [--domain drivelaneshift] [--steps 200000] [--split extrapolation]
         [--set key=value ...] [--profile out.prof] [--json out.json]
 
 ``--profile`` also writes a cProfile of the fit (view with ``python -m pstats`` or snakeviz).
@@ -27,20 +29,20 @@ import time
 from collections import defaultdict
 
 from gsd_bench import demos
-from gsd_bench.domains import get_domain
+from gsd_bench.domains import DOMAINS, get_domain
 from gsd_bench.runner import get_budget, make_task
 
-PAPER_STEPS = 5_000_000
-TARGET_S = 15 * 60
+TARGET_S = {"drivelaneshift": 15 * 60, "halfcheetah": 45 * 60}
+"""Wall-time targets of the paper budget (the domains' issues); other domains have none."""
 
 
-def bench(steps: int, split: str, overrides: dict[str, str], profile: str | None) -> dict:
+def bench(domain: str, steps: int, split: str, overrides: dict[str, str], profile: str | None) -> dict:
     from gsd_bench.methods import online
     from gsd_bench.methods.gsd import GSD
 
-    spec = get_domain("drivelaneshift")
-    train, val = demos.load("drivelaneshift").split(split)
-    quick = get_budget(spec, "quick")
+    spec = get_domain(domain)
+    train, val = demos.load(domain).split(split)
+    quick, paper = get_budget(spec, "quick"), get_budget(spec, "paper")
     budget = type(quick)(tier="bench", env_steps=steps, pool_size=quick.pool_size)
     method = GSD()
     if overrides:
@@ -98,23 +100,25 @@ def bench(steps: int, split: str, overrides: dict[str, str], profile: str | None
     cpu["other (GAE, values, batch, loop)"] = loop_cpu - sum(v for k, v in cpu.items() if k != "bc_warmstart")
     cfg = method.cfg
     return {
-        "split": split, "env_steps": method.env_steps_used, "wall_s": wall, "warmstart_s": warm,
+        "domain": domain, "split": split, "env_steps": method.env_steps_used, "wall_s": wall, "warmstart_s": warm,
         "loop_s": loop, "loop_steps_per_s": rate, "fit_steps_per_s": method.env_steps_used / wall,
         "num_envs": cfg.update_interval // spec.horizon, "iterations": method.env_steps_used // cfg.update_interval,
         "phases_s": dict(phases),
-        "projected_paper_s": warm + PAPER_STEPS / rate, "projected_quick_s": warm + quick.env_steps / rate,
+        "paper_env_steps": paper.env_steps,
+        "projected_paper_s": warm + paper.env_steps / rate, "projected_quick_s": warm + quick.env_steps / rate,
         # CPU seconds of this process: what one uncontended core would take (the learner runs
         # on one torch thread), robust to other jobs sharing the machine
         "cpu_s": cpu_total, "warmstart_cpu_s": warm_cpu, "loop_cpu_s": loop_cpu,
         "loop_steps_per_cpu_s": rate_cpu, "phases_cpu_s": dict(cpu),
-        "projected_paper_cpu_s": warm_cpu + PAPER_STEPS / rate_cpu,
+        "projected_paper_cpu_s": warm_cpu + paper.env_steps / rate_cpu,
         "projected_quick_cpu_s": warm_cpu + quick.env_steps / rate_cpu,
-        "target_paper_s": TARGET_S, "loadavg_1m_before_after": None,
+        "target_paper_s": TARGET_S.get(domain), "loadavg_1m_before_after": None,
     }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--domain", default="drivelaneshift", choices=sorted(DOMAINS))
     ap.add_argument("--steps", type=int, default=200_000)
     ap.add_argument("--split", default="extrapolation", choices=["extrapolation", "interpolation"])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="GSD config override")
@@ -123,7 +127,7 @@ def main() -> None:
     args = ap.parse_args()
     overrides = dict(kv.split("=", 1) for kv in args.set)
     load0 = os.getloadavg()[0]
-    out = bench(args.steps, args.split, overrides, args.profile)
+    out = bench(args.domain, args.steps, args.split, overrides, args.profile)
     out["loadavg_1m_before_after"] = [load0, os.getloadavg()[0]]
     out["cpus"] = os.cpu_count()
     for k, v in out.items():
@@ -134,11 +138,13 @@ def main() -> None:
                 print(f"  phase {name:34s} {s:9.2f} {unit}  ({s / total:5.1%})")
         else:
             print(f"{k:40s} {f'{v:,.2f}' if isinstance(v, float) else v}")
+    target = out["target_paper_s"]
     for key, what in (("projected_paper_s", "wall clock, as measured"),
                       ("projected_paper_cpu_s", "one uncontended core, from CPU time")):
-        verdict = "under" if out[key] < TARGET_S else "OVER"
-        print(f"paper budget (5e6 steps), {what}: {out[key] / 60:.1f} min projected, {verdict} the "
-              f"{TARGET_S // 60}-minute target")
+        line = f"paper budget ({out['paper_env_steps']:.3g} steps), {what}: {out[key] / 60:.1f} min projected"
+        if target is not None:
+            line += f", {'under' if out[key] < target else 'OVER'} the {target // 60}-minute target"
+        print(line)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

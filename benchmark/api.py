@@ -119,3 +119,10 @@ def method_config(method: Any) -> dict:
     """The effective config a method reports (``{}`` if it does not report one)."""
     fn = getattr(method, "config", None)
     return dict(fn()) if callable(fn) else {}
+
+
+def planned_config(method: Any, domain_id: str, split: str) -> dict | None:
+    """What ``config()`` will report after ``fit`` on this domain and split, if the method can say
+    beforehand (optional hook ``planned_config(domain_id, split) -> dict``); None otherwise."""
+    fn = getattr(method, "planned_config", None)
+    return dict(fn(domain_id, split)) if callable(fn) else None

@@ -3,7 +3,9 @@
 Every job is a pure function from its ``JobSpec`` to one record (``gsd_bench.runner.run``), so a
 sweep is idempotent and can be interrupted and re-run at any time:
 
-- a job whose record exists with the same ``job_key`` is skipped (its files are not touched);
+- a job whose record exists with the same ``job_key`` is skipped (its files are not touched),
+  unless the record is *stale*: its stored config differs from what the method would use now
+  (a preset changed), so it is re-run from scratch;
 - a job with a checkpoint folder but no record is resumed (``runner.run(resume=True)``) unless the
   checkpoint provably belongs to another job (e.g. the same path at another budget tier);
 - a failed job (an exception, or its worker process dying) is retried ``--retries`` times; every
@@ -27,6 +29,7 @@ Heavy imports (torch, ray, the runner) happen inside functions so ``gsd-bench --
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -182,8 +185,36 @@ def lock_path(job: "JobSpec", out: Path) -> Path:
 
 
 def is_finished(job: "JobSpec", out: Path) -> bool:
+    """A record of this job exists and was made with the config the method would use now."""
     rec = _read_json(job.record_path(out))
-    return rec is not None and rec.get("job_key") == job.key()
+    return rec is not None and rec.get("job_key") == job.key() and not is_stale(job, rec)
+
+
+def is_stale(job: "JobSpec", record: dict[str, Any]) -> bool:
+    """The record's config differs from the one its method would run with today (e.g. a preset
+    in ``methods/presets/`` changed since): its numbers no longer describe this job. A job key
+    covers only the job's spec, so this is what makes a sweep re-run such records."""
+    planned = _planned_config(job.method, job.domain, job.split, tuple(sorted(job.overrides.items())))
+    return planned is not None and _canonical(record.get("config")) != planned
+
+
+@functools.lru_cache(maxsize=None)
+def _planned_config(method: str, domain: str, split: str, overrides: tuple[tuple[str, str], ...]) -> str | None:
+    from gsd_bench.api import planned_config
+    from gsd_bench.runner import apply_overrides, make_method
+
+    try:
+        instance = make_method(method)
+        apply_overrides(instance, method, dict(overrides))
+        planned = planned_config(instance, domain, split)
+    except Exception:  # an unloadable method or bad override fails at run time, with its own message
+        return None
+    return None if planned is None else _canonical(planned)
+
+
+def _canonical(config: Any) -> str:
+    """A config as JSON text with sorted keys (tuples and lists alike), for comparison."""
+    return json.dumps(config, sort_keys=True, default=str)
 
 
 def _foreign_keys(job: "JobSpec", out: Path) -> set[str]:
@@ -208,7 +239,10 @@ def _foreign_keys(job: "JobSpec", out: Path) -> set[str]:
 def should_resume(job: "JobSpec", out: Path) -> bool:
     """Resume when the job's checkpoint folder holds something and nothing says it is another job's."""
     ckpt = job.checkpoint_dir(out)
-    return ckpt.is_dir() and any(ckpt.iterdir()) and not _foreign_keys(job, out)
+    if not (ckpt.is_dir() and any(ckpt.iterdir())) or _foreign_keys(job, out):
+        return False
+    rec = _read_json(job.record_path(out))
+    return not (rec is not None and rec.get("job_key") == job.key() and is_stale(job, rec))  # a stale run's state
 
 
 @contextmanager
@@ -611,8 +645,10 @@ def sweep(
 ) -> SweepSummary:
     """Run every unfinished job of ``jobs`` into ``out``; returns what happened to each.
 
-    ``force`` re-runs finished jobs too, from scratch (a record's ``job_key`` covers the job's spec,
-    not the code or presets that produced it: re-run with ``force`` after changing those)."""
+    ``force`` re-runs finished jobs too, from scratch. A record's ``job_key`` covers the job's spec;
+    a record whose stored config differs from the one its method would use now (a changed preset)
+    counts as unfinished too (see ``is_stale``). Code changes are covered by neither: re-run with
+    ``force`` after changing code that alters numbers."""
     from gsd_bench.runner import check_writable
 
     out = Path(out).resolve()
@@ -632,6 +668,10 @@ def sweep(
             if other is not None and other.get("job_key") != job.key():
                 print(f"note: {_show(job.record_path(out))} holds another job's record (budget "
                       f"{other.get('budget')}, overrides {other.get('overrides')}); this sweep replaces it",
+                      file=sys.stderr)
+            elif other is not None and not force and is_stale(job, other):
+                print(f"note: {_show(job.record_path(out))} was made with another config than "
+                      f"{job.method}'s current preset for {job.domain}/{job.split}; this sweep re-runs it",
                       file=sys.stderr)
             outcomes[job.key()] = JobOutcome(job=job, status="pending", attempts=0, record_path=job.record_path(out))
             queue.append(_Pending(job=job, attempt=1, resume=False, force=force))

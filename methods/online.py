@@ -204,6 +204,14 @@ class OnlineImitation:
     def config(self) -> dict:
         return {"method": self.method_id, "preset": self.preset, **dataclasses.asdict(self.cfg)}
 
+    def planned_config(self, domain_id: str, split: str) -> dict:
+        """The ``config()`` that ``fit`` on this domain and split will use: the domain's preset
+        under the ``--set`` overrides (sweeps compare it with finished records' to find records
+        made with since-changed presets)."""
+        self.preset, preset = configs.preset_values(self.Config, self.method_id, domain_id, split)
+        self.cfg = self.Config(**{**preset, **self._overrides})
+        return self.config()
+
     def set_context(self, ctx: RunContext) -> None:
         self.ctx = ctx
 
@@ -265,8 +273,7 @@ class OnlineImitation:
         self.build_models(task.obs_dim + task.act_dim)
 
     def _fit(self, task: Task, demos: Sequence[Trajectory], budget: Budget, seed: int) -> None:
-        self.preset, preset = configs.preset_values(self.Config, self.method_id, task.domain_id, task.split)
-        self.cfg = self.Config(**{**preset, **self._overrides})
+        self.planned_config(task.domain_id, task.split)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self._build(task)

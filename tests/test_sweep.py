@@ -260,3 +260,24 @@ def test_concurrent_writers_never_lose_or_corrupt_a_record(tmp_path):
     assert {(r["worker"], r["i"]) for r in map(lambda p: json.loads(p.read_text()), records)} == {
         (w, i) for w in range(6) for i in range(40)}
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_record_made_with_another_preset_is_stale_and_re_run(tmp_path, capsys):
+    # Given a finished ig job whose record says it ran with another lambda_i than the preset's
+    job = JobSpec(method="ig", seed=0, budget="smoke")
+    assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.DONE
+    assert sw.is_finished(job, tmp_path)
+    rec = json.loads(job.record_path(tmp_path).read_text())
+    assert rec["config"]["lambda_i"] != 0.123
+    rec["config"]["lambda_i"] = 0.123
+    atomic_write_json(job.record_path(tmp_path), rec)
+    # then it no longer counts as finished, its checkpoint is not resumed, and a sweep re-runs it
+    assert sw.is_stale(job, rec) and not sw.is_finished(job, tmp_path) and not sw.should_resume(job, tmp_path)
+    again = sw.sweep([job], tmp_path, workers=1, progress=False)
+    assert len(again.done) == 1 and not again.done[0].resumed
+    assert "was made with another config" in capsys.readouterr().err
+    fresh = json.loads(job.record_path(tmp_path).read_text())
+    assert fresh["config"]["lambda_i"] != 0.123 and sw.is_finished(job, tmp_path)
+    # and methods that cannot say their config beforehand are never called stale
+    oracle = JobSpec(method="oracle-train", seed=0, budget="smoke")
+    assert not sw.is_stale(oracle, {"config": {"anything": 1}})

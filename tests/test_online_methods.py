@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from gsd_bench.domains import get_domain
 from gsd_bench.methods import configs
 from gsd_bench.methods.online import OnlineImitation
 from gsd_bench.plugins import load_method_class, make_method
@@ -88,6 +89,17 @@ def test_smoke_run_of_every_method(name, tmp_path):
     assert rec["config"]["preset"] == "pointmaze/extrapolation" and rec["config"]["method"] == name
     assert 0.0 <= rec["normalized_return"] <= 1.0
     assert np.isfinite(rec["recovery_error"]["average"]["10"])
+
+
+@pytest.mark.parametrize("domain", ["drivelaneshift", "halfcheetah"])
+def test_smoke_run_of_gsd_on_each_paper_domain(domain, tmp_path):
+    rec = run(JobSpec(method="gsd", domain=domain, budget="smoke", overrides=FAST), tmp_path, progress=False)
+    assert rec["config"]["preset"] == f"{domain}/extrapolation"
+    assert 0 < rec["env_steps"] <= get_domain(domain).budgets["smoke"].env_steps
+    assert rec["episodes_per_behavior"] == (5 if domain == "halfcheetah" else 1)
+    assert 0.0 <= rec["normalized_return"] <= 1.2  # DriveLaneshift's per-step maximum 4 × 50 exceeds the paper's 175
+    assert all(np.isfinite(v) for v in rec["recovery_error"]["average"].values())
+    assert json.loads((tmp_path / rec["checkpoint"] / "config.json").read_text())["method"] == "gsd"
 
 
 def test_latent_behaviours_keep_their_latent_and_save_load_rescores_identically(tmp_path):

@@ -5,7 +5,9 @@ sample std (ddof 1) / √n; one seed → no ±). Records of different budget tie
 each tier gets its own table. Where the paper (App. H, ``data/paper-recovery-errors.csv``)
 reports the same cell — domain, split, average/worst, method, K — its number is shown in a
 ``paper`` row under ours. Each table states its tier, pool size, seeds, commits, package versions
-and the commands that reproduce it.
+and the commands that reproduce it. Records made with another config than their method's current
+preset (stale, e.g. from before a preset changed) are left out with a warning
+(``--include-stale`` keeps them).
 
 Output (``--out``, default ``leaderboards``)::
 
@@ -64,6 +66,32 @@ def load_records(results: Path, *, warn: Callable[[str], None] | None = None) ->
         if key not in by_key or rec.get("finished_at", "") > by_key[key].get("finished_at", ""):
             by_key[key] = rec
     return list(by_key.values())
+
+
+def drop_stale(records: list[dict[str, Any]], *, warn: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Leave out records whose stored config differs from the one their method would use now
+    (``gsd_bench.sweep.is_stale``, e.g. made before a preset changed): a table describes today's
+    presets. Each one left out is reported through ``warn`` with the command that refreshes it."""
+    from gsd_bench.runner import JobSpec
+    from gsd_bench.sweep import is_stale
+
+    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    kept = []
+    for rec in records:
+        try:
+            job = JobSpec(method=rec["method"], domain=rec["domain"], split=rec["split"], seed=int(rec["seed"]),
+                          budget=rec["budget"], overrides=dict(rec.get("overrides") or {}))
+        except (TypeError, ValueError):
+            kept.append(rec)
+            continue
+        if is_stale(job, rec):
+            warn(f"leaving out {rec['_path']}: made with another config than {job.method}'s current preset "
+                 f"for {job.domain}/{job.split} (refresh it: gsd-bench sweep --methods {job.method} "
+                 f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "
+                 f"--out <results>)")
+        else:
+            kept.append(rec)
+    return kept
 
 
 def paper_csv_path() -> Path:
@@ -462,14 +490,18 @@ def _rel(path: Path, base: Path) -> str:
 
 
 def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = None, figures: bool = True,
-                       records_label: str | None = None, out_label: str | None = None) -> list[Path]:
-    """Write every table, its CSV, the figures and the index; returns the paths written."""
+                       records_label: str | None = None, out_label: str | None = None,
+                       include_stale: bool = False) -> list[Path]:
+    """Write every table, its CSV, the figures and the index; returns the paths written.
+    Stale records (see ``drop_stale``) are left out unless ``include_stale``."""
     from gsd_bench.io import atomic_write_bytes
 
     results, out = Path(results), Path(out)
     records_label = records_label or results.as_posix()
     out_label = out_label or out.as_posix()
     records = load_records(results)
+    if not include_stale:
+        records = drop_stale(records)
     if not records:
         raise FileNotFoundError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")
     paper = load_paper(paper_csv)
@@ -508,6 +540,8 @@ def add_parser(subparsers) -> None:
     s.add_argument("--out", default="leaderboards", help="output folder (default: leaderboards)")
     s.add_argument("--paper-csv", help="the paper's numbers (default: the copy shipped in the package)")
     s.add_argument("--no-figures", action="store_true", help="tables only")
+    s.add_argument("--include-stale", action="store_true",
+                   help="keep records made with another config than the method's current preset (left out by default)")
     s.set_defaults(func=cmd_leaderboard)
 
 
@@ -517,7 +551,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     try:
         paths = write_leaderboards(Path(args.results), Path(args.out),
                                    paper_csv=Path(args.paper_csv) if args.paper_csv else None,
-                                   figures=not args.no_figures)
+                                   figures=not args.no_figures, include_stale=args.include_stale)
     except FileNotFoundError as exc:
         raise OutputError(str(exc)) from exc
     for p in paths:

@@ -193,7 +193,10 @@ def is_finished(job: "JobSpec", out: Path) -> bool:
 def is_stale(job: "JobSpec", record: dict[str, Any]) -> bool:
     """The record's config differs from the one its method would run with today (e.g. a preset
     in ``methods/presets/`` changed since): its numbers no longer describe this job. A job key
-    covers only the job's spec, so this is what makes a sweep re-run such records."""
+    covers only the job's spec, so this is what makes a sweep re-run such records. A record that
+    stores no config, or a method that cannot say its config beforehand, is never stale."""
+    if not isinstance(record.get("config"), dict):
+        return False
     planned = _planned_config(job.method, job.domain, job.split, tuple(sorted(job.overrides.items())))
     return planned is not None and _canonical(record.get("config")) != planned
 

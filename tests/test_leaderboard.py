@@ -168,3 +168,24 @@ def test_leaderboard_from_a_real_sweep(tmp_path):
     recs = [json.loads((folder / f"seed{s}.json").read_text()) for s in (0, 1)]
     expect = np.mean([r["recovery_error"]["average"]["50"] for r in recs])
     assert float(rows[0]["test_average_k50"]) == pytest.approx(expect) and rows[0]["method"] == "oracle-full"
+
+
+def test_records_made_with_another_preset_are_left_out_with_a_warning(results, tmp_path):
+    # Given one real config of today's ig preset and one from "before a preset change"
+    from gsd_bench.plugins import make_method
+
+    current = make_method("ig").planned_config("halfcheetah", "interpolation")
+    recs = lb.load_records(results)
+    ig = sorted((r for r in recs if r["method"] == "ig"), key=lambda r: r["seed"])
+    atomic_write_json(Path(ig[0]["_path"]), {**{k: v for k, v in ig[0].items() if k != "_path"}, "config": current})
+    atomic_write_json(Path(ig[1]["_path"]), {**{k: v for k, v in ig[1].items() if k != "_path"},
+                                             "config": {**current, "lambda_i": 0.5}})
+    warnings = []
+    kept = lb.drop_stale(lb.load_records(results), warn=warnings.append)
+    # then only the stale one is left out, and the warning says how to refresh it
+    assert sorted(r["seed"] for r in kept if r["method"] == "ig") == [0, 2]
+    assert len(warnings) == 1 and "seed1.json" in warnings[0] and "gsd-bench sweep --methods ig" in warnings[0]
+    lb.write_leaderboards(results, tmp_path / "b", figures=False)
+    assert "| `ig` | 2 |" in (tmp_path / "b" / "halfcheetah-interpolation.md").read_text()
+    lb.write_leaderboards(results, tmp_path / "c", figures=False, include_stale=True)
+    assert "| `ig` | 3 |" in (tmp_path / "c" / "halfcheetah-interpolation.md").read_text()

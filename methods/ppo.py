@@ -40,7 +40,8 @@ class PPOConfig:
     policy_lr: float = 3e-4
     """Adam learning rate of policy and value function."""
     policy_weight_decay: float = 0.0
-    """Adam (L2) weight decay on the policy parameters (Table 2)."""
+    """Decoupled (AdamW) weight decay on the policy parameters (Table 2; coupled L2 at 1e-3 kills
+    the policy, see ``blocks.adam``)."""
     init_log_std: float = -0.5
     """Initial log standard deviation of the Gaussian policy (not in the paper)."""
     clip: float = 0.2

@@ -118,14 +118,19 @@ def versions() -> dict[str, str]:
     return out
 
 
+SOURCE_PATHS = ("benchmark", "methods", "demos", "pyproject.toml")
+"""What determines a run's numbers: uncommitted changes here mark a record's commit ``-dirty``
+(records and leaderboards being written — e.g. by the sweep producing this record — do not)."""
+
+
 def git_commit() -> str | None:
     repo = Path(__file__).resolve().parent.parent
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5)
         if sha.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
-                               capture_output=True, text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *SOURCE_PATHS],
+                               cwd=repo, capture_output=True, text=True, timeout=5).stdout.strip()
         return sha.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None

@@ -346,8 +346,26 @@ def _describe_exit(code: int | None) -> str:
     return f"worker process exited with code {code} before reporting a result"
 
 
+def _die_with_parent() -> None:
+    """On Linux, have the kernel SIGKILL this worker when the sweep process dies, however it dies
+    (SIGTERM, SIGKILL, a crash): an orphaned worker would otherwise finish its job and write a
+    record after its sweep was stopped — e.g. after the user changed the code and started anew.
+    The killed job's checkpoint stays, so the next sweep resumes it."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: the old behaviour
+        return
+    if os.getppid() == 1:  # the sweep died before prctl took effect
+        os._exit(1)
+
+
 def _worker_main(conn, threads: int) -> None:
     """A local worker: run the jobs sent over ``conn`` one at a time until told to stop."""
+    _die_with_parent()
     while True:
         try:
             msg = conn.recv()

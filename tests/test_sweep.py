@@ -45,6 +45,19 @@ TOYS = textwrap.dedent('''
             raise RuntimeError(f"boom in fit (seed {seed})")
 
 
+    class Sleepy(_Base):
+        """Writes its worker's pid next to the checkpoint, then sleeps far longer than any test."""
+
+        def set_context(self, ctx):
+            self.ctx = ctx
+
+        def fit(self, task, demos, *, budget, seed):
+            import time
+            Path(self.ctx.checkpoint_dir).mkdir(parents=True, exist_ok=True)
+            atomic_write_json(Path(self.ctx.checkpoint_dir) / "pid.json", {"pid": os.getpid()})
+            time.sleep(120)
+
+
     class DieOnce(_Base):
         """Checkpoints step 7, then kills its own process the first time; resumes from step 7."""
 
@@ -281,3 +294,35 @@ def test_record_made_with_another_preset_is_stale_and_re_run(tmp_path, capsys):
     # and methods that cannot say their config beforehand are never called stale
     oracle = JobSpec(method="oracle-train", seed=0, budget="smoke")
     assert not sw.is_stale(oracle, {"config": {"anything": 1}})
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux-only")
+def test_stopping_a_sweep_stops_its_workers_before_they_write_anything(tmp_path, toys):
+    import os
+    import signal
+    import time
+
+    job = JobSpec(method=f"{TOY_MODULE}:Sleepy", seed=0, budget="smoke")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(toys), os.environ.get("PYTHONPATH", "")])}
+    sweep = subprocess.Popen([sys.executable, "-m", "gsd_bench.cli", "sweep", "--methods", job.method,
+                              "--seeds", "0", "--budget", "smoke", "--splits", "extrapolation", "--workers", "1",
+                              "--out", str(tmp_path), "--no-progress"], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    pid_file = job.checkpoint_dir(tmp_path) / "pid.json"
+    deadline = time.monotonic() + 60
+    while not pid_file.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    worker = json.loads(pid_file.read_text())["pid"]
+    sweep.send_signal(signal.SIGKILL)  # the harshest stop: no handler of ours runs
+    sweep.wait(timeout=30)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(worker, signal.SIGKILL)
+        pytest.fail("the worker outlived its sweep")
+    assert not job.record_path(tmp_path).exists()

@@ -184,10 +184,16 @@ def lock_path(job: "JobSpec", out: Path) -> Path:
     return Path(out) / ".locks" / ("--".join(rel.parts) + ".lock")
 
 
+def _own_record(job: "JobSpec", out: Path) -> dict[str, Any] | None:
+    """The record at the job's path if it is this job's (same ``job_key``), else None."""
+    rec = _read_json(job.record_path(out))
+    return rec if rec is not None and rec.get("job_key") == job.key() else None
+
+
 def is_finished(job: "JobSpec", out: Path) -> bool:
     """A record of this job exists and was made with the config the method would use now."""
-    rec = _read_json(job.record_path(out))
-    return rec is not None and rec.get("job_key") == job.key() and not is_stale(job, rec)
+    rec = _own_record(job, out)
+    return rec is not None and not is_stale(job, rec)
 
 
 def is_stale(job: "JobSpec", record: dict[str, Any]) -> bool:
@@ -195,10 +201,11 @@ def is_stale(job: "JobSpec", record: dict[str, Any]) -> bool:
     in ``methods/presets/`` changed since): its numbers no longer describe this job. A job key
     covers only the job's spec, so this is what makes a sweep re-run such records. A record that
     stores no config, or a method that cannot say its config beforehand, is never stale."""
-    if not isinstance(record.get("config"), dict):
+    config = record.get("config")
+    if not isinstance(config, dict):
         return False
     planned = _planned_config(job.method, job.domain, job.split, tuple(sorted(job.overrides.items())))
-    return planned is not None and _canonical(record.get("config")) != planned
+    return planned is not None and _canonical(config) != planned
 
 
 @functools.lru_cache(maxsize=None)
@@ -240,12 +247,13 @@ def _foreign_keys(job: "JobSpec", out: Path) -> set[str]:
 
 
 def should_resume(job: "JobSpec", out: Path) -> bool:
-    """Resume when the job's checkpoint folder holds something and nothing says it is another job's."""
+    """Resume when the job's checkpoint folder holds something, nothing says it is another job's,
+    and it is not the state of a finished run that has since gone stale."""
     ckpt = job.checkpoint_dir(out)
     if not (ckpt.is_dir() and any(ckpt.iterdir())) or _foreign_keys(job, out):
         return False
-    rec = _read_json(job.record_path(out))
-    return not (rec is not None and rec.get("job_key") == job.key() and is_stale(job, rec))  # a stale run's state
+    rec = _own_record(job, out)
+    return rec is None or not is_stale(job, rec)
 
 
 @contextmanager

@@ -202,15 +202,20 @@ class OnlineImitation:
         self.cfg = self.Config(**self._overrides)
 
     def config(self) -> dict:
-        return {"method": self.method_id, "preset": self.preset, **dataclasses.asdict(self.cfg)}
+        return self._describe(self.preset, self.cfg)
+
+    def _describe(self, preset: str | None, cfg: OnlineConfig) -> dict:
+        return {"method": self.method_id, "preset": preset, **dataclasses.asdict(cfg)}
+
+    def _resolve(self, domain_id: str, split: str) -> tuple[str, OnlineConfig]:
+        """(preset name, config) for this domain and split: the preset under the ``--set`` overrides."""
+        name, preset = configs.preset_values(self.Config, self.method_id, domain_id, split)
+        return name, self.Config(**{**preset, **self._overrides})
 
     def planned_config(self, domain_id: str, split: str) -> dict:
-        """The ``config()`` that ``fit`` on this domain and split will use: the domain's preset
-        under the ``--set`` overrides (sweeps compare it with finished records' to find records
-        made with since-changed presets)."""
-        self.preset, preset = configs.preset_values(self.Config, self.method_id, domain_id, split)
-        self.cfg = self.Config(**{**preset, **self._overrides})
-        return self.config()
+        """The ``config()`` that ``fit`` on this domain and split will report (sweeps compare it
+        with finished records' to find records made with since-changed presets)."""
+        return self._describe(*self._resolve(domain_id, split))
 
     def set_context(self, ctx: RunContext) -> None:
         self.ctx = ctx
@@ -273,7 +278,7 @@ class OnlineImitation:
         self.build_models(task.obs_dim + task.act_dim)
 
     def _fit(self, task: Task, demos: Sequence[Trajectory], budget: Budget, seed: int) -> None:
-        self.planned_config(task.domain_id, task.split)
+        self.preset, self.cfg = self._resolve(task.domain_id, task.split)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self._build(task)

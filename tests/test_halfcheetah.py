@@ -290,10 +290,7 @@ def test_training_env_reward_and_time_limit():
 
 
 def test_shipped_demos_regenerate_bit_identically():
-    # Skip-free: once HalfCheetah's demos and expert are in the manifest they must reproduce.
-    if not _shipped(demos.demo_file("halfcheetah")):
-        return
-    assert _shipped(EXPERT_FILE)
+    assert _shipped(demos.demo_file("halfcheetah")) and _shipped(EXPERT_FILE)
     assert demos.check(["halfcheetah"]) == []
     ds = demos.load("halfcheetah")
     assert ds.obs.shape == (25, HORIZON + 1, 17) and ds.acts.shape == (25, HORIZON, 6)
@@ -309,8 +306,7 @@ def _check_accuracy(targets):
 
 
 def test_shipped_expert_tracks_desired_velocities():
-    if not _shipped(EXPERT_FILE):
-        return
+    assert _shipped(EXPERT_FILE)
     _check_accuracy(np.array([0.5, 1.0, 2.5, 4.0, 5.5]))
 
 

@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from gsd_bench.types import Trajectory
@@ -20,9 +21,28 @@ STD_FLOOR = 1e-3
 """Demo-state standard deviations below this count as constant features (see observation_normaliser)."""
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+_FUNCTIONAL = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu}
 
 
-def mlp(inp: int, hidden: Sequence[int], out: int, activation: str = "tanh") -> nn.Sequential:
+class MLP(nn.Sequential):
+    """``Linear, act, …, Linear`` with the same parameters and state-dict keys as ``nn.Sequential``,
+    whose forward calls the ATen ops directly instead of each sub-module's ``__call__``.
+
+    Why by hand: these nets are tiny (≤ 100 units, 256-row minibatches), so module dispatch is a
+    visible share of every step (hooks, ``_call_impl``), and the online loop calls them ~100 times
+    per iteration. The ops and their order are exactly ``nn.Sequential``'s, so the numbers are too
+    (``tests/test_online_blocks.py`` checks it)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self:
+            if isinstance(layer, nn.Linear):  # also a spectral-normalised one: .weight applies it
+                x = F.linear(x, layer.weight, layer.bias)
+            else:
+                x = _FUNCTIONAL[type(layer)](x)
+        return x
+
+
+def mlp(inp: int, hidden: Sequence[int], out: int, activation: str = "tanh") -> MLP:
     """A fully connected network ``inp -> hidden... -> out`` (no activation after the last layer)."""
     act = ACTIVATIONS[activation]
     layers: list[nn.Module] = []
@@ -30,7 +50,7 @@ def mlp(inp: int, hidden: Sequence[int], out: int, activation: str = "tanh") -> 
         layers += [nn.Linear(inp, width), act()]
         inp = width
     layers.append(nn.Linear(inp, out))
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 def adam(params, lr: float, weight_decay: float = 0.0) -> torch.optim.Optimizer:

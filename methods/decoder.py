@@ -15,7 +15,7 @@ import torch
 from torch import nn
 from torch.nn.utils.parametrizations import spectral_norm
 
-from gsd_bench.methods.blocks import DemoTensors, sample_rows
+from gsd_bench.methods.blocks import MLP, DemoTensors, sample_rows
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
@@ -33,7 +33,7 @@ class GaussianDecoder(nn.Module):
         for h in hidden:
             layers += [wrap(nn.Linear(width, h)), nn.ReLU()]
             width = h
-        self.body = nn.Sequential(*layers)
+        self.body = MLP(*layers)
         self.mean_head = wrap(nn.Linear(width, latent_dim))
         self.log_std_head = wrap(nn.Linear(width, latent_dim))
         self.input_scale = 1.0 if lipschitz_scale is None else float(lipschitz_scale)

@@ -183,39 +183,44 @@ def bc_weight(cfg: PPOConfig, progress: float) -> float:
 def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimizer, *, x: torch.Tensor,
                raw: torch.Tensor, advantages: torch.Tensor, returns: torch.Tensor, cfg: PPOConfig,
                gen: torch.Generator, bc: tuple[torch.Tensor, torch.Tensor, float] | None = None) -> dict[str, float]:
-    """Clipped-surrogate PPO on flat samples (M, …); ``bc`` = (demo inputs, demo actions, weight)."""
+    """Clipped-surrogate PPO on flat samples (M, …); ``bc`` = (demo inputs, demo actions, weight).
+
+    With PPOBC the minibatch's demo rows go through the policy in the same forward pass as its
+    policy rows (one 2·mb-row pass instead of two mb-row passes: the nets are small enough that
+    the per-pass cost, not the arithmetic, dominates)."""
     with torch.no_grad():
         old_logp = policy.log_prob(x, raw)
     adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     params = [p for g in opt.param_groups for p in g["params"]]
     n, mb = len(x), min(cfg.minibatch_size, len(x))
-    sums = torch.zeros(5)
-    count = 0
+    use_bc = bc is not None and bc[2] > 0
+    stats: list[torch.Tensor] = []
     for _ in range(cfg.ppo_epochs):
         perm = torch.randperm(n, generator=gen)
         for start in range(0, n - mb + 1, mb):
             idx = perm[start:start + mb]
-            logp = policy.log_prob(x[idx], raw[idx])
-            ratio = torch.exp(logp - old_logp[idx])
-            surrogate = torch.min(ratio * adv[idx], torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv[idx])
-            pg_loss = -surrogate.mean()
-            v_loss = (value(x[idx]).squeeze(-1) - returns[idx]).pow(2).mean()
-            loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * policy.entropy()
-            bc_loss = torch.zeros(())
-            if bc is not None and bc[2] > 0:
+            x_mb, adv_mb = x[idx], adv[idx]
+            if use_bc:
                 j = sample_rows(len(bc[0]), min(mb, len(bc[0])), gen)
-                bc_loss = -policy.log_prob(bc[0][j], bc[1][j]).mean()
+                logp_all = policy.log_prob(torch.cat([x_mb, bc[0][j]]), torch.cat([raw[idx], bc[1][j]]))
+                logp, bc_loss = logp_all[:mb], -logp_all[mb:].mean()
+            else:
+                logp, bc_loss = policy.log_prob(x_mb, raw[idx]), torch.zeros(())
+            ratio = torch.exp(logp - old_logp[idx])
+            surrogate = torch.min(ratio * adv_mb, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv_mb)
+            pg_loss = -surrogate.mean()
+            v_loss = (value(x_mb).squeeze(-1) - returns[idx]).pow(2).mean()
+            loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * policy.entropy()
+            if use_bc:
                 loss = loss + bc[2] * bc_loss
             opt.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
             opt.step()
             with torch.no_grad():
-                kl = (old_logp[idx] - logp).mean()
-                clipped = ((ratio - 1).abs() > cfg.clip).float().mean()
-                sums += torch.stack([pg_loss, v_loss, bc_loss, kl, clipped]).detach()
-            count += 1
-    pg, vl, bcl, kl, cf = (sums / max(count, 1)).tolist()
+                stats.append(torch.stack([pg_loss, v_loss, bc_loss, (old_logp[idx] - logp).mean(),
+                                          ((ratio - 1).abs() > cfg.clip).float().mean()]))
+    pg, vl, bcl, kl, cf = torch.stack(stats).mean(0).tolist() if stats else [0.0] * 5
     return {"losses/policy": pg, "losses/value": vl, "losses/bc": bcl, "charts/approx_kl": kl,
             "charts/clip_fraction": cf, "charts/policy_std": float(torch.exp(policy.log_std.detach()).mean())}
 

@@ -9,14 +9,14 @@ import pytest
 import torch
 from torch import nn
 
-from gsd_bench.methods.blocks import DemoTensors
+from gsd_bench.methods.blocks import MLP, DemoTensors, mlp, sample_rows
 from gsd_bench.methods.constraints import (LagrangeMultiplier, TransitionPairs, constrained_decoder_step,
                                            constraint_term, multiplier_step, relevance_delta)
 from gsd_bench.methods.decoder import GaussianDecoder, gaussian_log_prob, infer_demo_latents, product_of_gaussians
 from gsd_bench.methods.discriminators import (ConditionedDistillation, bce_loss, conditioned_samples,
                                               distillation_penalty, gradient_penalty, imitation_reward,
                                               mismatched_demos)
-from gsd_bench.methods.ppo import GaussianPolicy, PPOConfig, bc_weight, gae
+from gsd_bench.methods.ppo import GaussianPolicy, PPOConfig, bc_weight, gae, make_optimizer, ppo_update
 
 
 def gen(seed: int = 0) -> torch.Generator:
@@ -219,6 +219,57 @@ def test_policy_log_prob_is_the_gaussian_around_the_squashed_mean():
     assert torch.allclose(pi.log_prob(x, a), ref, atol=1e-5)
     ent = torch.distributions.Normal(torch.zeros(2), torch.exp(pi.log_std)).entropy().sum()
     assert float(pi.entropy()) == pytest.approx(float(ent), rel=1e-6)
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+@pytest.mark.parametrize("spectral", [False, True])
+def test_mlp_is_nn_sequential_bit_for_bit(activation, spectral):
+    """The dispatch-free forward must not change a single bit of values or gradients."""
+    from torch.nn.utils.parametrizations import spectral_norm
+
+    torch.manual_seed(0)
+    net = mlp(5, (16, 16), 3, activation)
+    if spectral:
+        net = MLP(*[spectral_norm(m) if isinstance(m, nn.Linear) else m for m in net])
+    ref = nn.Sequential(*net)  # the very same modules, called through nn.Sequential
+    x = torch.randn(64, 5)
+    net.eval(), ref.eval()  # spectral norm: no power-iteration update, so both see the same weights
+    out, ref_out = net(x), ref(x)
+    assert torch.equal(out, ref_out)
+    grads = torch.autograd.grad(out.pow(2).sum(), list(net.parameters()))
+    ref_grads = torch.autograd.grad(ref_out.pow(2).sum(), list(ref.parameters()))
+    assert all(torch.equal(a, b) for a, b in zip(grads, ref_grads))
+    assert list(net.state_dict()) == list(ref.state_dict())  # saved models keep their keys
+
+
+def test_ppobc_step_with_demo_rows_in_the_same_pass_is_the_two_pass_loss():
+    """ppo_update's one policy pass over policy ⊕ demo rows gives the PPOBC loss of Jena et al.
+    written with separate passes (checked on one minibatch, one epoch)."""
+    torch.manual_seed(0)
+    cfg = PPOConfig(hidden=(16,), minibatch_size=8, ppo_epochs=1, bc_weight=0.3, max_grad_norm=1e9)
+    low, high = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    pi, v = GaussianPolicy(4, 2, (16,), low, high, -0.5), mlp(4, (16,), 1)
+    pi_ref, v_ref = GaussianPolicy(4, 2, (16,), low, high, -0.5), mlp(4, (16,), 1)
+    pi_ref.load_state_dict(pi.state_dict()), v_ref.load_state_dict(v.state_dict())
+    x, raw, adv, ret = torch.randn(8, 4), torch.randn(8, 2), torch.randn(8), torch.randn(8)
+    demo_x, demo_a = torch.randn(20, 4), torch.rand(20, 2) * 2 - 1
+    opt, opt_ref = make_optimizer(pi, v, cfg), make_optimizer(pi_ref, v_ref, cfg)
+    ppo_update(pi, v, opt, x=x, raw=raw, advantages=adv, returns=ret, cfg=cfg, gen=gen(3), bc=(demo_x, demo_a, 0.3))
+    g = gen(3)  # the reference draws the same permutation and demo rows
+    idx = torch.randperm(8, generator=g)
+    j = sample_rows(20, 8, g)
+    with torch.no_grad():
+        old = pi_ref.log_prob(x, raw)
+    a = (adv - adv.mean()) / (adv.std() + 1e-8)
+    ratio = torch.exp(pi_ref.log_prob(x[idx], raw[idx]) - old[idx])
+    pg = -torch.min(ratio * a[idx], torch.clamp(ratio, 0.8, 1.2) * a[idx]).mean()
+    vl = (v_ref(x[idx]).squeeze(-1) - ret[idx]).pow(2).mean()
+    bc = -pi_ref.log_prob(demo_x[j], demo_a[j]).mean()
+    (pg + 0.5 * vl - cfg.entropy_coef * pi_ref.entropy() + 0.3 * bc).backward()
+    opt_ref.step()
+    for p, q in zip(list(pi.parameters()) + list(v.parameters()), list(pi_ref.parameters()) + list(v_ref.parameters())):
+        assert torch.allclose(p, q, atol=1e-6), "the one-pass PPOBC step differs from the two-pass loss"
+    assert not torch.equal(pi.log_std, torch.full((2,), -0.5)), "the step changed nothing"
 
 
 def test_ppobc_weight_halves_every_halflife():

@@ -15,6 +15,13 @@ one uncontended core would take — the robust figure on a machine shared with o
 
     python scripts/bench_gsd_loop.py [--domain drivelaneshift] [--steps 200000] [--split extrapolation]
         [--set key=value ...] [--profile out.prof] [--json out.json]
+    python scripts/bench_gsd_loop.py --against REV [--rounds 3] [--steps 40000] [...]
+
+``--against REV`` measures a speed-up side by side: it checks git revision REV out into a
+temporary worktree and runs the benchmark alternately on REV's code and on this checkout's,
+``--rounds`` times each, then prints the loop rates (env steps per CPU-second, warm start
+excluded) and their median ratio. Alternating in one run is what makes the ratio meaningful on a
+machine whose per-core speed drifts by tens of percent between runs.
 
 ``--profile`` also writes a cProfile of the fit (view with ``python -m pstats`` or snakeviz).
 Timings on a shared machine vary; the script reports the machine's load average alongside.
@@ -25,8 +32,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections import defaultdict
+from pathlib import Path
 
 from gsd_bench import demos
 from gsd_bench.domains import DOMAINS, get_domain
@@ -116,6 +128,49 @@ def bench(domain: str, steps: int, split: str, overrides: dict[str, str], profil
     }
 
 
+def baseline_path(rev: str, tmp: Path) -> Path:
+    """A PYTHONPATH entry that imports ``gsd_bench`` from git revision ``rev``.
+
+    The package maps ``gsd_bench`` to ``benchmark/`` and ``gsd_bench.methods`` to ``methods/``
+    (pyproject's package-dir); a symlink farm reproduces that layout for the worktree."""
+    repo = Path(__file__).resolve().parent.parent
+    tree = tmp / "tree"
+    subprocess.run(["git", "-C", str(repo), "worktree", "add", "--detach", "-q", str(tree), rev], check=True)
+    (tree / "benchmark" / "methods").symlink_to(tree / "methods")
+    (tmp / "pkg").mkdir()
+    (tmp / "pkg" / "gsd_bench").symlink_to(tree / "benchmark")
+    return tmp / "pkg"
+
+
+def compare(args: argparse.Namespace) -> None:
+    repo = Path(__file__).resolve().parent.parent
+    passthrough = ["--domain", args.domain, "--steps", str(args.steps), "--split", args.split]
+    for kv in args.set:
+        passthrough += ["--set", kv]
+    rates: dict[str, list[float]] = {"baseline": [], "current": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_path = Path(tmp)
+        old = baseline_path(args.against, tmp_path)
+        try:
+            for r in range(args.rounds):
+                for name in ("baseline", "current"):
+                    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+                    if name == "baseline":
+                        env["PYTHONPATH"] = str(old)
+                    out = tmp_path / f"{name}{r}.json"
+                    subprocess.run([sys.executable, __file__, *passthrough, "--json", str(out)], env=env, check=True,
+                                   stdout=subprocess.DEVNULL)
+                    res = json.loads(out.read_text())
+                    rates[name].append(res["loop_steps_per_cpu_s"])
+                    print(f"round {r + 1} {name:8s} {res['loop_steps_per_cpu_s']:8,.0f} env steps per CPU-second  "
+                          f"(paper budget {res['projected_paper_cpu_s'] / 60:.1f} min)", flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tmp_path / "tree")], check=False)
+    ratios = [c / b for b, c in zip(rates["baseline"], rates["current"])]
+    print(f"current / {args.against}: median {statistics.median(ratios):.3f}× "
+          f"(rounds: {', '.join(f'{x:.3f}' for x in ratios)})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--domain", default="drivelaneshift", choices=sorted(DOMAINS))
@@ -124,7 +179,12 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="GSD config override")
     ap.add_argument("--profile", help="write a cProfile of the fit here")
     ap.add_argument("--json", help="also write the numbers here")
+    ap.add_argument("--against", metavar="REV", help="compare with git revision REV, side by side")
+    ap.add_argument("--rounds", type=int, default=3, help="alternations of --against (default 3)")
     args = ap.parse_args()
+    if args.against:
+        compare(args)
+        return
     overrides = dict(kv.split("=", 1) for kv in args.set)
     load0 = os.getloadavg()[0]
     out = bench(args.domain, args.steps, args.split, overrides, args.profile)

@@ -314,9 +314,29 @@ def _commits(records: list[dict[str, Any]]) -> str:
     return ", ".join(f"`{c[:12]}{'-dirty' if c.endswith('-dirty') else ''}`" for c in commits)
 
 
+def records_root(table: Table, records_dir: str) -> str:
+    """The folder the table's records were swept into (``--out`` of their sweep).
+
+    A record lives at ``<out>/<domain>/<split>/<method>/seed<N>.json`` and one folder holds one
+    record per (domain, split, method, seed), so tiers other than the default one are swept into a
+    sub-folder of ``records_dir`` (e.g. ``leaderboards/records/paper``); ``records_dir`` itself
+    when the records are spread over several."""
+    roots = {Path(r["_path"]).parents[3] for r in table.records if r.get("_path")}
+    if len(roots) != 1:
+        return records_dir
+    try:
+        rel = roots.pop().relative_to(records_dir)
+    except ValueError:
+        return records_dir
+    return records_dir if rel == Path(".") else f"{records_dir}/{rel.as_posix()}"
+
+
 def reproduce_commands(table: Table, records_dir: str, out_dir: str) -> list[str]:
-    """One ``gsd-bench sweep`` per group of rows sharing seeds and overrides, then the leaderboard."""
+    """One ``gsd-bench sweep`` per group of rows sharing seeds and overrides (into the folder the
+    records are in), then the leaderboard."""
     from gsd_bench.sweep import format_seeds
+
+    sweep_out = records_root(table, records_dir)
 
     groups: dict[tuple[str, str], list[Row]] = defaultdict(list)
     for row in table.rows:
@@ -326,7 +346,7 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str) -> list[str
         methods = ",".join(dict.fromkeys(r.method for r in rows))
         sets = "".join(f" --set {r.method}:{k}={v}" for r in rows for k, v in sorted(r.overrides.items()))
         cmds.append(f"gsd-bench sweep --methods {methods} --domains {table.domain} --splits {table.split} "
-                    f"--seeds {seeds} --budget {table.budget}{sets} --out {records_dir}")
+                    f"--seeds {seeds} --budget {table.budget}{sets} --out {sweep_out}")
     cmds.append(f"gsd-bench leaderboard --results {records_dir} --out {out_dir}")
     return cmds
 
@@ -369,7 +389,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             f"- seeds: {format_seeds(seeds)} (n per row: {' / '.join(map(str, per_row))})",
             f"- commits: {_commits(recs)}",
             f"- versions: {_versions(recs)}",
-            f"- records: {len(recs)} in `{records_dir}/{domain}/{split}/`",
+            f"- records: {len(recs)} in `{records_root(table, records_dir)}/{domain}/{split}/`",
             "- reproduce:", "", "  ```bash",
             *(f"  {c}" for c in reproduce_commands(table, records_dir, out_dir)),
             "  ```", "",

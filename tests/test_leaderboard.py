@@ -189,3 +189,19 @@ def test_records_made_with_another_preset_are_left_out_with_a_warning(results, t
     assert "| `ig` | 2 |" in (tmp_path / "b" / "halfcheetah-interpolation.md").read_text()
     lb.write_leaderboards(results, tmp_path / "c", figures=False, include_stale=True)
     assert "| `ig` | 3 |" in (tmp_path / "c" / "halfcheetah-interpolation.md").read_text()
+
+
+def test_a_tier_swept_into_a_sub_folder_is_reproduced_into_that_folder(results, tmp_path):
+    """One folder holds one record per (domain, split, method, seed), so a second tier lives in a
+    sub-folder of the records folder; its table's commands must sweep into that sub-folder, or
+    running them would replace the other tier's records."""
+    for seed in range(2):
+        write(results / "paper", make_record("gsd", seed, 0.02, budget="paper"))
+    out = tmp_path / "boards"
+    lb.write_leaderboards(results, out, figures=False)
+    md = (out / "halfcheetah-interpolation.md").read_text()
+    paper_part, quick_part = md.split("## Budget tier `quick`")
+    assert "## Budget tier `paper`" in paper_part
+    assert f"--seeds 0-1 --budget paper --out {results}/paper\n" in paper_part
+    assert f"in `{results}/paper/halfcheetah/interpolation/`" in paper_part
+    assert f"--budget quick --out {results}\n" in quick_part

@@ -331,12 +331,10 @@ def records_root(table: Table, records_dir: str) -> str:
     return records_dir if rel == Path(".") else f"{records_dir}/{rel.as_posix()}"
 
 
-def reproduce_commands(table: Table, records_dir: str, out_dir: str) -> list[str]:
-    """One ``gsd-bench sweep`` per group of rows sharing seeds and overrides (into the folder the
-    records are in), then the leaderboard."""
+def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: str) -> list[str]:
+    """One ``gsd-bench sweep`` per group of rows sharing seeds and overrides into ``sweep_out``
+    (the folder the records are in, ``records_root``), then the leaderboard over ``records_dir``."""
     from gsd_bench.sweep import format_seeds
-
-    sweep_out = records_root(table, records_dir)
 
     groups: dict[tuple[str, str], list[Row]] = defaultdict(list)
     for row in table.rows:
@@ -381,6 +379,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
     ]
     for table in tables:
         recs = table.records
+        root = records_root(table, records_dir)
         seeds = sorted({int(r["seed"]) for r in recs})
         per_row = sorted({len(row.seeds) for row in table.rows})
         parts += [
@@ -389,9 +388,9 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             f"- seeds: {format_seeds(seeds)} (n per row: {' / '.join(map(str, per_row))})",
             f"- commits: {_commits(recs)}",
             f"- versions: {_versions(recs)}",
-            f"- records: {len(recs)} in `{records_root(table, records_dir)}/{domain}/{split}/`",
+            f"- records: {len(recs)} in `{root}/{domain}/{split}/`",
             "- reproduce:", "", "  ```bash",
-            *(f"  {c}" for c in reproduce_commands(table, records_dir, out_dir)),
+            *(f"  {c}" for c in reproduce_commands(table, records_dir, out_dir, root)),
             "  ```", "",
             markdown_table(table, table.columns, with_paper=True), "",
             "<details><summary>In-distribution: recovery error at the train-interval midpoints</summary>",

@@ -194,6 +194,7 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
     params = [p for g in opt.param_groups for p in g["params"]]
     n, mb = len(x), min(cfg.minibatch_size, len(x))
     use_bc = bc is not None and bc[2] > 0
+    no_bc = torch.zeros(())
     stats: list[torch.Tensor] = []
     for _ in range(cfg.ppo_epochs):
         perm = torch.randperm(n, generator=gen)
@@ -205,7 +206,7 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
                 logp_all = policy.log_prob(torch.cat([x_mb, bc[0][j]]), torch.cat([raw[idx], bc[1][j]]))
                 logp, bc_loss = logp_all[:mb], -logp_all[mb:].mean()
             else:
-                logp, bc_loss = policy.log_prob(x_mb, raw[idx]), torch.zeros(())
+                logp, bc_loss = policy.log_prob(x_mb, raw[idx]), no_bc
             ratio = torch.exp(logp - old_logp[idx])
             surrogate = torch.min(ratio * adv_mb, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv_mb)
             pg_loss = -surrogate.mean()

@@ -38,7 +38,9 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from gsd_bench import demos
 from gsd_bench.domains import DOMAINS, get_domain
@@ -128,44 +130,44 @@ def bench(domain: str, steps: int, split: str, overrides: dict[str, str], profil
     }
 
 
-def baseline_path(rev: str, tmp: Path) -> Path:
-    """A PYTHONPATH entry that imports ``gsd_bench`` from git revision ``rev``.
+REPO = Path(__file__).resolve().parent.parent
+
+
+@contextmanager
+def baseline_checkout(rev: str, tmp: Path) -> Iterator[Path]:
+    """A PYTHONPATH entry importing ``gsd_bench`` from git revision ``rev``, for the block's length.
 
     The package maps ``gsd_bench`` to ``benchmark/`` and ``gsd_bench.methods`` to ``methods/``
-    (pyproject's package-dir); a symlink farm reproduces that layout for the worktree."""
-    repo = Path(__file__).resolve().parent.parent
+    (pyproject's package-dir); a symlink farm over a temporary worktree reproduces that layout."""
     tree = tmp / "tree"
-    subprocess.run(["git", "-C", str(repo), "worktree", "add", "--detach", "-q", str(tree), rev], check=True)
-    (tree / "benchmark" / "methods").symlink_to(tree / "methods")
-    (tmp / "pkg").mkdir()
-    (tmp / "pkg" / "gsd_bench").symlink_to(tree / "benchmark")
-    return tmp / "pkg"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree), rev], check=True)
+    try:
+        (tree / "benchmark" / "methods").symlink_to(tree / "methods")
+        (tmp / "pkg").mkdir()
+        (tmp / "pkg" / "gsd_bench").symlink_to(tree / "benchmark")
+        yield tmp / "pkg"
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
 
 
 def compare(args: argparse.Namespace) -> None:
-    repo = Path(__file__).resolve().parent.parent
     passthrough = ["--domain", args.domain, "--steps", str(args.steps), "--split", args.split]
     for kv in args.set:
         passthrough += ["--set", kv]
     rates: dict[str, list[float]] = {"baseline": [], "current": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp_path = Path(tmp)
-        old = baseline_path(args.against, tmp_path)
-        try:
-            for r in range(args.rounds):
-                for name in ("baseline", "current"):
-                    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-                    if name == "baseline":
-                        env["PYTHONPATH"] = str(old)
-                    out = tmp_path / f"{name}{r}.json"
-                    subprocess.run([sys.executable, __file__, *passthrough, "--json", str(out)], env=env, check=True,
-                                   stdout=subprocess.DEVNULL)
-                    res = json.loads(out.read_text())
-                    rates[name].append(res["loop_steps_per_cpu_s"])
-                    print(f"round {r + 1} {name:8s} {res['loop_steps_per_cpu_s']:8,.0f} env steps per CPU-second  "
-                          f"(paper budget {res['projected_paper_cpu_s'] / 60:.1f} min)", flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tmp_path / "tree")], check=False)
+    with tempfile.TemporaryDirectory() as tmp, baseline_checkout(args.against, Path(tmp)) as old:
+        for r in range(args.rounds):
+            for name in ("baseline", "current"):
+                env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+                if name == "baseline":
+                    env["PYTHONPATH"] = str(old)
+                out = Path(tmp) / f"{name}{r}.json"
+                subprocess.run([sys.executable, __file__, *passthrough, "--json", str(out)], env=env, check=True,
+                               stdout=subprocess.DEVNULL)
+                res = json.loads(out.read_text())
+                rates[name].append(res["loop_steps_per_cpu_s"])
+                print(f"round {r + 1} {name:8s} {res['loop_steps_per_cpu_s']:8,.0f} env steps per CPU-second  "
+                      f"(paper budget {res['projected_paper_cpu_s'] / 60:.1f} min)", flush=True)
     ratios = [c / b for b, c in zip(rates["baseline"], rates["current"])]
     print(f"current / {args.against}: median {statistics.median(ratios):.3f}× "
           f"(rounds: {', '.join(f'{x:.3f}' for x in ratios)})")

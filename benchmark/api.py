@@ -17,6 +17,8 @@ and, optionally,
   whether to show a progress bar;
 - ``latent_dim: int`` and ``behaviors_for_latents(self, z: np.ndarray) -> Behaviors`` — latent
   methods, for latent-space maps (one behaviour per row of z, shape (n, latent_dim));
+- ``diagnostics(self) -> dict[str, float]`` — training diagnostics stored in the run record
+  (the online methods report the decoder's log q, its gain over the prior and GSD's λ);
 - ``learns: bool`` class attribute — ``False`` for methods that need no training (oracles).
 
 Methods register under the entry-point group ``gsd_bench.methods`` (see README) or are named on
@@ -118,6 +120,13 @@ class Method(Protocol):
 def method_config(method: Any) -> dict:
     """The effective config a method reports (``{}`` if it does not report one)."""
     fn = getattr(method, "config", None)
+    return dict(fn()) if callable(fn) else {}
+
+
+def method_diagnostics(method: Any) -> dict:
+    """Training diagnostics a method reports (optional hook ``diagnostics() -> dict[str, float]``),
+    e.g. the decoder's log-likelihood gain over the prior; ``{}`` if it reports none."""
+    fn = getattr(method, "diagnostics", None)
     return dict(fn()) if callable(fn) else {}
 
 

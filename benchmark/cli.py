@@ -19,7 +19,7 @@ from gsd_bench.splits import SPLITS
 EXIT_BAD_INPUT = 2
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
-SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.leaderboard", "gsd_bench.plots")
+SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots")
 
 
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
@@ -39,9 +39,10 @@ def _input_errors() -> tuple[type[BaseException], ...]:
     from gsd_bench.rollout import BehaviorError
     from gsd_bench.runner import BudgetError, ConfigError, OutputError
     from gsd_bench.splits import UnknownSplitError
+    from gsd_bench.tune import TuneError
 
     return (DemoFileError, UnknownDomainError, PluginError, UnknownMethodError, BehaviorError,
-            BudgetError, ConfigError, OutputError, UnknownSplitError, argparse.ArgumentTypeError)
+            BudgetError, ConfigError, OutputError, UnknownSplitError, TuneError, argparse.ArgumentTypeError)
 
 
 def cmd_list(args: argparse.Namespace) -> int:

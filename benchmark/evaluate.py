@@ -9,7 +9,7 @@ import numpy as np
 
 from gsd_bench.api import Behaviors
 from gsd_bench.domains.base import DomainSpec
-from gsd_bench.metrics import recovery_error
+from gsd_bench.metrics import factor_spread, recovery_error
 from gsd_bench.rollout import collect
 from gsd_bench.splits import test_midpoints, train_midpoints
 
@@ -64,5 +64,6 @@ def evaluate_pool(
             "mean": float(np.mean(factors)), "std": float(np.std(factors)),
             "min": float(np.min(factors)), "max": float(np.max(factors)),
         },
+        "factor_spread": factor_spread(factors, spec.factor_range),
     }
     return PoolResult(factors=factors, normalized_returns=norm_returns, metrics=metrics)

@@ -138,7 +138,8 @@ class Column:
     paper: tuple[str, int] | None = None
     """(statistic, K) of the paper's cell this column matches, if any."""
     kind: str = "metric"
-    """``metric`` (mean ± s.e.), ``count`` (integer mean) or ``seconds``."""
+    """``metric`` (mean ± s.e., best bolded), ``plain`` (mean ± s.e.), ``flag`` (how many seeds
+    are flagged, of n), ``count`` (integer mean) or ``seconds``."""
 
 
 def _recovery(key: str, stat: str, k: int) -> Callable[[dict[str, Any]], float | None]:
@@ -161,9 +162,41 @@ def main_columns(extras: list[str]) -> list[Column]:
     for name in extras:
         cols.append(Column(name, name.replace("_", " "), lambda r, n=name: r.get("extra_metrics", {}).get(n),
                            lower_is_better=name in LOWER_IS_BETTER_EXTRAS))
+    cols.append(COLLAPSED)
     cols.append(Column("env_steps", "env steps", lambda r: r.get("env_steps"), kind="count"))
     cols.append(Column("wall_time_s", "wall s", lambda r: r.get("wall_time_s"), kind="seconds"))
     return cols
+
+
+def _collapsed(rec: dict[str, Any]) -> float | None:
+    flag = (rec.get("factor_spread") or {}).get("collapsed")
+    return None if flag is None else float(bool(flag))
+
+
+COLLAPSED = Column("collapsed", "collapsed", _collapsed, kind="flag")
+"""Seeds whose pool's 5–95 % factor range is below ``metrics.COLLAPSE_FRACTION`` of |Ω|."""
+
+
+def diagnostic_columns() -> list[Column]:
+    """What a method's training did inside (``diagnostics``) and how diverse its pool is
+    (``factor_spread``): a dead diversity term shows as a log-q gain near 0 and collapsed seeds."""
+    def diag(key: str) -> Callable[[dict[str, Any]], float | None]:
+        return lambda r: (r.get("diagnostics") or {}).get(key)
+
+    def spread(key: str) -> Callable[[dict[str, Any]], float | None]:
+        return lambda r: (r.get("factor_spread") or {}).get(key)
+
+    return [
+        Column("log_q_gain", "log-q gain (nats)", diag("log_q_gain"), kind="plain"),
+        Column("decoder_log_q", "log q", diag("decoder_log_q"), kind="plain"),
+        Column("lambda_final", "λ final", diag("lambda_final"), kind="plain"),
+        Column("lambda_max", "λ max", diag("lambda_max"), kind="plain"),
+        Column("constraint_violation", "violated pairs", diag("constraint_violation"), kind="plain"),
+        Column("factor_std", "ω̂ std", spread("std"), kind="plain"),
+        Column("range_90_fraction", "ω̂ 5–95 % / Ω width", spread("range_90_fraction"), kind="plain"),
+        Column("knn_entropy", "k-NN entropy", spread("knn_entropy"), kind="plain"),
+        COLLAPSED,
+    ]
 
 
 @dataclass
@@ -173,6 +206,8 @@ class Row:
     records: list[dict[str, Any]]
     stats: dict[str, tuple[float, float | None, int]] = field(default_factory=dict)
     paper: dict[str, tuple[float, float]] = field(default_factory=dict)
+    selection: str | None = None
+    """The tuning rule that selected this row's config (``gsd-bench tune``), if any."""
 
     @property
     def seeds(self) -> list[int]:
@@ -181,7 +216,8 @@ class Row:
     @property
     def label(self) -> str:
         opts = ", ".join(f"{k}={v}" for k, v in sorted(self.overrides.items()))
-        return f"{self.method} ({opts})" if opts else self.method
+        name = f"{self.method} [{self.selection}-selected]" if self.selection else self.method
+        return f"{name} ({opts})" if opts else name
 
 
 @dataclass
@@ -192,6 +228,7 @@ class Table:
     rows: list[Row]
     columns: list[Column]
     train_columns: list[Column]
+    diagnostic_columns: list[Column] = field(default_factory=list)
 
     @property
     def records(self) -> list[dict[str, Any]]:
@@ -210,26 +247,29 @@ def build_tables(records: list[dict[str, Any]], paper: dict | None = None) -> li
     paper = paper or {}
     groups: dict[tuple[str, str, str], dict[tuple[str, str], list[dict]]] = defaultdict(lambda: defaultdict(list))
     for rec in records:
-        sig = json.dumps(rec.get("overrides") or {}, sort_keys=True)
+        sig = json.dumps([rec.get("overrides") or {}, rec.get("_selection")], sort_keys=True)
         groups[(rec["domain"], rec["split"], rec["budget"])][(rec["method"], sig)].append(rec)
     tables = []
     for (domain, split, budget), by_method in groups.items():
         extras = sorted({k for recs in by_method.values() for r in recs for k in (r.get("extra_metrics") or {})})
         columns, train_columns = main_columns(extras), recovery_columns("train", "train_recovery_error", paper=False)
+        diag_columns = diagnostic_columns()
         rows = []
         for (method, sig), recs in by_method.items():
-            row = Row(method=method, overrides=json.loads(sig), records=sorted(recs, key=lambda r: int(r["seed"])))
-            for col in columns + train_columns:
+            overrides, selected = json.loads(sig)
+            row = Row(method=method, overrides=overrides, records=sorted(recs, key=lambda r: int(r["seed"])),
+                      selection=selected)
+            for col in columns + train_columns + diag_columns:
                 values = [v for v in (col.get(r) for r in recs) if v is not None]
                 if values:
                     row.stats[col.id] = mean_se(values)
-                if col.paper and not row.overrides:
+                if col.paper and not row.overrides and not row.selection:
                     cell = paper.get((domain, split, col.paper[0], method, col.paper[1]))
                     if cell is not None:
                         row.paper[col.id] = cell
             rows.append(row)
         rows.sort(key=_sort_key)
-        tables.append(Table(domain, split, budget, rows, columns, train_columns))
+        tables.append(Table(domain, split, budget, rows, columns, train_columns, diag_columns))
     tier_rank = {t: i for i, t in enumerate(TIER_ORDER)}
     tables.sort(key=lambda t: (t.domain, t.split, tier_rank.get(t.budget, len(TIER_ORDER)), t.budget))
     return tables
@@ -260,7 +300,9 @@ def fmt_pm(m: float, se: float | None) -> str:
 def fmt_cell(col: Column, stat: tuple[float, float | None, int] | None) -> str:
     if stat is None:
         return "–"
-    m, se, _ = stat
+    m, se, n = stat
+    if col.kind == "flag":
+        return f"{round(m * n)}/{n}"
     if col.kind == "count":
         return f"{m:,.0f}"
     if col.kind == "seconds":
@@ -299,6 +341,59 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
     return "\n".join(lines)
 
 
+HEADLINE_KS = (10, 50)
+
+
+def _values(row: Row, col_id: str, columns: list[Column]) -> list[float]:
+    col = next(c for c in columns if c.id == col_id)
+    return [float(v) for v in (col.get(r) for r in row.records) if v is not None]
+
+
+def interval_table(table: Table) -> str:
+    """Mean, s.e. and the 95 % bootstrap interval over seeds of the test-average error."""
+    from gsd_bench.statistics import bootstrap_ci
+
+    ids = [f"test_average_k{k}" for k in HEADLINE_KS]
+    lines = ["| method | seeds | " + " | ".join(f"avg K={k}: mean ± s.e. | 95 % CI" for k in HEADLINE_KS) + " |",
+             "|---|---:|" + "---:|---|" * len(HEADLINE_KS)]
+    for row in table.rows:
+        cells = []
+        for col_id in ids:
+            values = _values(row, col_id, table.columns)
+            if not values:
+                cells += ["–", "–"]
+                continue
+            ci = bootstrap_ci(values)
+            cells += [fmt_pm(*row.stats[col_id][:2]), "–" if ci is None else f"[{fmt(ci[0])}, {fmt(ci[1])}]"]
+        lines.append(f"| `{row.label}` | {len(row.seeds)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def improvement_matrix(table: Table, k: int = 10) -> str | None:
+    """P(row's method has a lower test-average error at K than the column's), over seed pairs,
+    with its 95 % bootstrap interval; *better*/*worse* when the interval excludes 0.5."""
+    from gsd_bench.statistics import improvement_ci, verdict
+
+    col_id = f"test_average_k{k}"
+    rows = [r for r in table.rows if r.method not in REFERENCE_ROWS and len(_values(r, col_id, table.columns)) >= 2]
+    if len(rows) < 2:
+        return None
+    lines = ["| P(row < column) | " + " | ".join(f"`{r.label}`" for r in rows) + " |",
+             "|---|" + "---|" * len(rows)]
+    for a in rows:
+        cells = []
+        for b in rows:
+            if a is b:
+                cells.append("")
+                continue
+            ci = improvement_ci(_values(a, col_id, table.columns), _values(b, col_id, table.columns))
+            v = verdict(ci)
+            text = f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}]"
+            cells.append(f"**{text} {v}**" if v != "n.s." else f"{text} n.s.")
+        lines.append(f"| `{a.label}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _versions(records: list[dict[str, Any]]) -> str:
     seen: dict[str, set[str]] = defaultdict(set)
     for r in records:
@@ -321,7 +416,8 @@ def records_root(table: Table, records_dir: str) -> str:
     record per (domain, split, method, seed), so tiers other than the default one are swept into a
     sub-folder of ``records_dir`` (e.g. ``leaderboards/records/paper``); ``records_dir`` itself
     when the records are spread over several."""
-    roots = {Path(r["_path"]).parents[3] for r in table.records if r.get("_path")}
+    roots = {Path(r["_path"]).parents[3] for row in table.rows if not row.selection
+             for r in row.records if r.get("_path")}
     if len(roots) != 1:
         return records_dir
     try:
@@ -337,7 +433,13 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: 
     from gsd_bench.sweep import format_seeds
 
     groups: dict[tuple[str, str], list[Row]] = defaultdict(list)
+    tuned: dict[tuple[str, str], list[str]] = defaultdict(list)
     for row in table.rows:
+        if row.selection:
+            root = _tuning_root(row, records_dir)
+            if row.method not in tuned[(root, format_seeds(row.seeds))]:
+                tuned[(root, format_seeds(row.seeds))].append(row.method)
+            continue
         groups[(format_seeds(row.seeds), json.dumps(row.overrides, sort_keys=True))].append(row)
     cmds = []
     for (seeds, _), rows in sorted(groups.items()):
@@ -345,8 +447,76 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: 
         sets = "".join(f" --set {r.method}:{k}={v}" for r in rows for k, v in sorted(r.overrides.items()))
         cmds.append(f"gsd-bench sweep --methods {methods} --domains {table.domain} --splits {table.split} "
                     f"--seeds {seeds} --budget {table.budget}{sets} --out {sweep_out}")
+    for (root, seeds), methods in sorted(tuned.items()):
+        cmds.append(f"gsd-bench tune --methods {','.join(methods)} --domains {table.domain} --splits {table.split} "
+                    f"--seeds {seeds} --budget {table.budget} --out {root}")
     cmds.append(f"gsd-bench leaderboard --results {records_dir} --out {out_dir}")
     return cmds
+
+
+def _tuning_root(row: Row, records_dir: str) -> str:
+    """The ``gsd-bench tune --out`` folder of a selected row (``<root>/<point>/<domain>/…``)."""
+    root = Path(row.records[0]["_path"]).parents[4]
+    for base in (Path(records_dir), Path(records_dir).resolve()):
+        try:
+            return f"{records_dir}/{root.relative_to(base).as_posix()}"
+        except ValueError:
+            continue
+    return root.as_posix()
+
+
+def apply_selections(records: list[dict[str, Any]], results: Path,
+                     *, warn: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], list[dict]]:
+    """Records under a ``gsd-bench tune`` folder (one with ``selection.json``) enter the tables only
+    as the points their rules selected, one copy per rule (tagged ``_selection``); the others are
+    the grid. Returns (records for the tables, the selection entries with their folder)."""
+    from gsd_bench.tune import SELECTION_FILE, TuneError, load_selection
+
+    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    roots, entries = [], []
+    for path in sorted(Path(results).rglob(SELECTION_FILE)):
+        try:
+            found = load_selection(path)
+        except TuneError as exc:
+            warn(str(exc))
+            continue
+        roots.append(path.parent.resolve())
+        entries += [dict(e, _root=str(path.parent)) for e in found]
+    out = []
+    for rec in records:
+        where = Path(rec["_path"]).resolve()
+        root = next((r for r in roots if r in where.parents), None)
+        if root is None:
+            out.append(rec)
+            continue
+        for e in entries:
+            if (Path(e["_root"]).resolve() == root and (e["method"], e["domain"], e["split"], e["budget"])
+                    == (rec["method"], rec["domain"], rec["split"], rec["budget"])
+                    and e["overrides"] == (rec.get("overrides") or {})):
+                out.append(dict(rec, _selection=e["rule"]))
+    return out, entries
+
+
+def tuning_table(entries: list[dict], domain: str, split: str, budget: str) -> str | None:
+    """The whole tuning grid of one table: every point's mean errors and return over seeds,
+    and which rule selected it."""
+    mine = [e for e in entries if (e["domain"], e["split"], e["budget"]) == (domain, split, budget)]
+    if not mine:
+        return None
+    chosen: dict[tuple[str, str], list[str]] = defaultdict(list)
+    grids: dict[str, list[dict]] = {}
+    for e in mine:
+        chosen[(e["method"], json.dumps(e["overrides"], sort_keys=True))].append(e["rule"])
+        grids[e["method"]] = e.get("grid", [])
+    lines = ["| method | point | seeds | train avg K=10 | test avg K=10 | return | selected by |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    for method, grid in sorted(grids.items()):
+        for p in grid:
+            opts = ", ".join(f"{k}={v}" for k, v in sorted(p["overrides"].items())) or "preset"
+            rules = ", ".join(chosen.get((method, json.dumps(p["overrides"], sort_keys=True)), [])) or ""
+            lines.append(f"| `{method}` | {opts} | {len(p['seeds'])} | {fmt(p['train_k10'])} | {fmt(p['test_k10'])} "
+                         f"| {fmt(p['normalized_return'])} | {rules} |")
+    return "\n".join(lines)
 
 
 def _pool(records: list[dict[str, Any]]) -> str:
@@ -357,7 +527,7 @@ def _pool(records: list[dict[str, Any]]) -> str:
 
 
 def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, records_dir: str,
-                    out_dir: str) -> str:
+                    out_dir: str, selections: list[dict] | None = None) -> str:
     from gsd_bench.sweep import format_seeds
 
     first = tables[0].records[0]
@@ -395,7 +565,32 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             markdown_table(table, table.columns, with_paper=True), "",
             "<details><summary>In-distribution: recovery error at the train-interval midpoints</summary>",
             "", markdown_table(table, table.train_columns, with_paper=False), "", "</details>", "",
+            "### Diagnostics", "",
+            "*log-q gain*: E[log q(z|s,a) − log p(z)] over the last 10 training iterations' policy "
+            "samples, the variational lower bound on I(z; s, a) in nats — about 0 means the decoder "
+            "learned nothing and the diversity reward is a constant. *λ*, *violated pairs*: GSD's "
+            "multiplier and the fraction of transition pairs violating Eq. 2. *ω̂ …*: spread of the "
+            "pool's measured factors (std; 5–95 % range as a fraction of |Ω|; k-NN entropy, K = 50, "
+            "paper App. E.2). *collapsed*: seeds whose 5–95 % range is below 10 % of |Ω|.", "",
+            markdown_table(table, table.diagnostic_columns, with_paper=False), "",
+            "### Intervals and orderings", "",
+            "95 % percentile-bootstrap intervals over seeds (with 5 seeds they cannot reach beyond the "
+            "observed values, so read them as a lower bound on the uncertainty).", "",
+            interval_table(table), "",
         ]
+        matrix = improvement_matrix(table)
+        if matrix is not None:
+            parts += ["Probability of improvement at K = 10 (rliable): the chance that a random seed of the row's "
+                      "method has a lower test-average error than a random seed of the column's, with its "
+                      "95 % bootstrap interval; **better**/**worse** when the interval excludes 0.5, "
+                      "*n.s.* otherwise.", "", matrix, ""]
+        grid = tuning_table(selections or [], domain, split, table.budget)
+        if grid is not None:
+            from gsd_bench.tune import RULE_DOCS
+
+            parts += ["### Tuning grid", "",
+                      "Rows marked `[rule-selected]` above are the points `gsd-bench tune` selected from this grid. "
+                      + " ".join(f"Rule `{k}`: {v}." for k, v in RULE_DOCS.items()), "", grid, ""]
     ours = {row.method for t in tables for row in t.rows}
     missing = sorted({k[3] for k in paper if k[0] == domain and k[1] == split} - ours)
     if missing:
@@ -406,6 +601,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
 
 def render_csv(tables: list[Table]) -> str:
     """One row per (budget, method, overrides); every metric's mean, s.e. and the paper's cell."""
+    from gsd_bench.statistics import bootstrap_ci
     from gsd_bench.sweep import format_seeds
 
     columns: list[Column] = []
@@ -415,8 +611,14 @@ def render_csv(tables: list[Table]) -> str:
                 columns.append(c)
     header = ["domain", "split", "budget", "method", "overrides", "n_seeds", "seeds", "pool_size",
               "git_commits", "command"]
+    for t in tables:
+        for c in t.diagnostic_columns:
+            if c.id not in {x.id for x in columns}:
+                columns.append(c)
+    ci_ids = [f"test_average_k{k}" for k in HEADLINE_KS]
     for c in columns:
         header += [c.id, f"{c.id}_se"] + ([f"{c.id}_paper", f"{c.id}_paper_se"] if c.paper else [])
+    header += [f"{i}_ci95_{end}" for i in ci_ids for end in ("low", "high")]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
@@ -435,6 +637,9 @@ def render_csv(tables: list[Table]) -> str:
                 if c.paper:
                     p = row.paper.get(c.id)
                     line += [_num(p[0]) if p else "", _num(p[1]) if p else ""]
+            for i in ci_ids:
+                ci = bootstrap_ci(_values(row, i, t.columns))
+                line += [_num(ci[0]), _num(ci[1])] if ci else ["", ""]
             w.writerow(line)
     return buf.getvalue()
 
@@ -521,6 +726,7 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
     records = load_records(results)
     if not include_stale:
         records = drop_stale(records)
+    records, selections = apply_selections(records, results)
     if not records:
         raise FileNotFoundError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")
     paper = load_paper(paper_csv)
@@ -531,7 +737,7 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
     written, files = [], []
     for (domain, split), cell_tables in sorted(by_cell.items()):
         stem = f"{domain}-{split}"
-        md = render_markdown(domain, split, cell_tables, paper, records_label, out_label)
+        md = render_markdown(domain, split, cell_tables, paper, records_label, out_label, selections)
         for path, text in ((out / f"{stem}.md", md), (out / f"{stem}.csv", render_csv(cell_tables))):
             atomic_write_bytes(path, text.encode())
             written.append(path)

@@ -66,10 +66,17 @@ def _select_tier(records: list[dict[str, Any]], budget: str | None) -> tuple[lis
     return chosen, budget
 
 
+def series(rec: dict[str, Any]) -> str:
+    """A record's curve: its method, the tuning rule that selected it and its ``--set`` overrides."""
+    name = f"{rec['method']} [{rec['_selection']}]" if rec.get("_selection") else rec["method"]
+    opts = ", ".join(f"{k}={v}" for k, v in sorted((rec.get("overrides") or {}).items()))
+    return f"{name} ({opts})" if opts else name
+
+
 def _methods(records: list[dict[str, Any]]) -> list[str]:
     from gsd_bench.leaderboard import REFERENCE_ROWS
 
-    names = sorted({r["method"] for r in records})
+    names = sorted({series(r) for r in records})
     return [m for m in REFERENCE_ROWS if m in names] + [m for m in names if m not in REFERENCE_ROWS]
 
 
@@ -104,7 +111,7 @@ def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | Non
         for col, stat in enumerate(("average", "worst")):
             ax = axes[row, col]
             for m in methods:
-                mine = [r for r in recs if r["method"] == m]
+                mine = [r for r in recs if series(r) == m]
                 if not mine:
                     continue
                 stats = [mean_se(r[key][stat][str(k)] for r in mine) for k in KS]
@@ -155,7 +162,7 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
                              layout="constrained")
     for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
         for m in methods:
-            mine = [r for r in recs if r["method"] == m]
+            mine = [r for r in recs if series(r) == m]
             if not mine:
                 continue
             x, xe, _ = mean_se(r["normalized_return"] for r in mine)

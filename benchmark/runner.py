@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from gsd_bench import demos as demos_mod
-from gsd_bench.api import TIERS, Budget, RunContext, Task, method_config
+from gsd_bench.api import TIERS, Budget, RunContext, Task, method_config, method_diagnostics
 from gsd_bench.domains import get_domain
 from gsd_bench.domains.base import DomainSpec
 from gsd_bench.evaluate import evaluate_pool
@@ -248,6 +248,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command) -
         "job_key": job.key(),
         "overrides": dict(job.overrides),
         "config": method_config(method),
+        "diagnostics": method_diagnostics(method),
         "checkpoint": str(job.checkpoint_dir(out).relative_to(out)) if saved else None,
         "versions": versions(),
         "git_commit": git_commit(),

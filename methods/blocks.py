@@ -98,7 +98,8 @@ class DemoTensors:
             raise ValueError("need at least one demonstration")
 
 
-def demo_tensors(demos: Sequence[Trajectory], shift: np.ndarray, scale: np.ndarray) -> DemoTensors:
+def demo_tensors(demos: Sequence[Trajectory], shift: np.ndarray, scale: np.ndarray,
+                 clip: float | None = None) -> DemoTensors:
     """Stack demo transitions (s_t, a_t), t < T, with ``(s - shift) / scale`` observations."""
     if not demos:
         raise ValueError("online imitation needs at least one demonstration")
@@ -106,12 +107,32 @@ def demo_tensors(demos: Sequence[Trajectory], shift: np.ndarray, scale: np.ndarr
     acts = np.concatenate([d.acts for d in demos]).astype(np.float32)
     demo = np.concatenate([np.full(d.horizon, i) for i, d in enumerate(demos)]).astype(np.int64)
     return DemoTensors(
-        obs=torch.as_tensor((obs - shift) / scale, dtype=torch.float32),
+        obs=torch.as_tensor(_clip_np((obs - shift) / scale, clip), dtype=torch.float32),
         acts=torch.as_tensor(acts), demo=torch.as_tensor(demo), num_demos=len(demos),
     )
 
 
-def observation_normaliser(demos: Sequence[Trajectory], enabled: bool) -> tuple[np.ndarray, np.ndarray]:
+def _clip_np(x: np.ndarray, clip: float | None) -> np.ndarray:
+    return x if clip is None else np.clip(x, -clip, clip)
+
+
+OBS_NORM_MODES = ("floor", "authors")
+AUTHORS_VAR_EPS, AUTHORS_CLIP = 0.1, 10.0
+
+
+def obs_clip(mode: str) -> float | None:
+    """The clip of normalised observations: ±10 in the authors' mode, none otherwise."""
+    return AUTHORS_CLIP if mode == "authors" else None
+
+
+def normalise(obs: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor, clip: float | None) -> torch.Tensor:
+    """(s − shift) / scale, clipped to ±clip when given."""
+    x = (obs - shift) / scale
+    return x if clip is None else torch.clamp(x, -clip, clip)
+
+
+def observation_normaliser(demos: Sequence[Trajectory], enabled: bool,
+                           mode: str = "floor") -> tuple[np.ndarray, np.ndarray]:
     """(shift, scale) from the demos' states when ``enabled`` (Table 2 "Observation norm. (w/
     demos.)"), else the identity.
 
@@ -122,5 +143,7 @@ def observation_normaliser(demos: Sequence[Trajectory], enabled: bool) -> tuple[
     if not enabled:
         return np.zeros(obs_dim, np.float32), np.ones(obs_dim, np.float32)
     states = np.concatenate([d.obs for d in demos]).astype(np.float64)
+    if mode == "authors":  # their (x − mean) / √(var + 0.1): near-constant features are barely scaled
+        return states.mean(axis=0).astype(np.float32), np.sqrt(states.var(axis=0) + AUTHORS_VAR_EPS).astype(np.float32)
     std = states.std(axis=0)
     return states.mean(axis=0).astype(np.float32), np.where(std < STD_FLOOR, 1.0, std).astype(np.float32)

@@ -22,10 +22,25 @@ from gsd_bench.methods.blocks import sample_rows
 from gsd_bench.methods.decoder import GaussianDecoder, gaussian_log_prob
 
 
+FORMS = ("norm", "squared")
+LAMBDA_UPDATES = ("slack", "mean")
+"""What λ descends on: ``slack`` E[min(δ, ε)] (Algorithm 2: grows while any pair is violated by
+more than the others' ε) or ``mean`` E[δ] (grows only while the pairs violate on average)."""
+
+
 def relevance_delta(f_sa: torch.Tensor, f_next: torch.Tensor, pair_distance: torch.Tensor,
-                    latent_distance: torch.Tensor, lambda_c: float) -> torch.Tensor:
-    """δ of Eq. 2 per transition: f(s,a) · [λ_C ‖s⊕a − s'⊕a'‖ f(s',a') − ‖μ(s,a) − μ(s',a')‖]."""
-    return f_sa * (lambda_c * pair_distance * f_next - latent_distance)
+                    latent_distance: torch.Tensor, lambda_c: float, form: str = "norm") -> torch.Tensor:
+    """δ of Eq. 2 per transition.
+
+    ``norm``:    f(s,a) · [λ_C ‖s⊕a − s'⊕a'‖ f(s',a') − ‖μ(s,a) − μ(s',a')‖]      (Eq. 2 as printed)
+    ``squared``: f(s,a) · [(λ_C ‖s⊕a − s'⊕a'‖ f(s',a'))² − ‖μ(s,a) − μ(s',a')‖²]  (authors' code)
+    """
+    limit = lambda_c * pair_distance * f_next
+    if form == "norm":
+        return f_sa * (limit - latent_distance)
+    if form == "squared":
+        return f_sa * (limit.pow(2) - latent_distance.pow(2))
+    raise ValueError(f"unknown constraint form {form!r}; valid forms: {', '.join(FORMS)}")
 
 
 def constraint_term(delta: torch.Tensor, slack: float) -> torch.Tensor:
@@ -36,9 +51,10 @@ def constraint_term(delta: torch.Tensor, slack: float) -> torch.Tensor:
 class LagrangeMultiplier(nn.Module):
     """λ = exp(log λ) > 0, initialised to ``init`` (Table 2 "Lambda initial value")."""
 
-    def __init__(self, init: float) -> None:
+    def __init__(self, init: float, maximum: float | None = None) -> None:
         super().__init__()
         self.log_value = nn.Parameter(torch.tensor(math.log(init)))
+        self.log_max = None if maximum is None else math.log(maximum)
 
     @property
     def value(self) -> torch.Tensor:
@@ -51,6 +67,9 @@ def multiplier_step(multiplier: LagrangeMultiplier, opt: torch.optim.Optimizer, 
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
+    if multiplier.log_max is not None:
+        with torch.no_grad():
+            multiplier.log_value.clamp_(max=multiplier.log_max)
     return float(multiplier.value.detach())
 
 
@@ -75,14 +94,15 @@ class TransitionPairs:
 def constrained_decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimizer, multiplier: LagrangeMultiplier,
                              lambda_opt: torch.optim.Optimizer, pairs: TransitionPairs, *, lambda_c: float,
                              slack: float, batch: int, gen: torch.Generator,
-                             grad_clip: float | None) -> dict[str, float]:
+                             grad_clip: float | None, form: str = "norm",
+                             lambda_update: str = "slack") -> dict[str, float]:
     """One ascent step of the decoder on J^E and one descent step of λ (Algorithm 2 line 7)."""
     i = sample_rows(len(pairs.sa), batch, gen)
     mu, log_std = decoder(pairs.sa[i])
     mu_next, _ = decoder(pairs.sa_next[i])
     log_q = gaussian_log_prob(pairs.z[i], mu, log_std)
     delta = relevance_delta(pairs.f[i], pairs.f_next[i], pairs.pair_distance[i],
-                            torch.linalg.vector_norm(mu - mu_next, dim=-1), lambda_c)
+                            torch.linalg.vector_norm(mu - mu_next, dim=-1), lambda_c, form)
     term = constraint_term(delta, slack)
     objective = (log_q + multiplier.value.detach() * term).mean()
     opt.zero_grad(set_to_none=True)
@@ -90,7 +110,7 @@ def constrained_decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimize
     if grad_clip is not None:
         nn.utils.clip_grad_norm_(decoder.parameters(), grad_clip)
     opt.step()
-    lam = multiplier_step(multiplier, lambda_opt, term)
+    lam = multiplier_step(multiplier, lambda_opt, term if lambda_update == "slack" else delta)
     delta = delta.detach()
     return {"losses/decoder_log_q": float(log_q.detach().mean()), "charts/constraint_delta": float(delta.mean()),
             "charts/constraint_violation": float((delta < 0).float().mean()), "charts/lambda": lam}

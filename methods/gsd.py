@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gsd_bench.methods.constraints import LagrangeMultiplier, TransitionPairs, constrained_decoder_step
+from gsd_bench.methods.constraints import FORMS, LAMBDA_UPDATES, LagrangeMultiplier, TransitionPairs, constrained_decoder_step
 from gsd_bench.methods.ig_condist import IGConDist, IGConDistConfig
 from gsd_bench.methods.online import PolicyBatch
 
@@ -31,6 +31,21 @@ class GSDConfig(IGConDistConfig):
     """Adam learning rate of log λ (Table 1)."""
     slack: float = 1e-6
     """Constraint slack ε in min(δ, ε) (Table 1)."""
+    constraint_form: str = "norm"
+    """Distances in Eq. 2: ``norm`` (as printed) or ``squared`` (as the authors' code)."""
+    lambda_max: float | None = None
+    """Upper bound on λ (None: unbounded, as the paper)."""
+    lambda_update: str = "slack"
+    """λ descends on ``slack`` E[min(δ, ε)] (Algorithm 2) or ``mean`` E[δ]."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.constraint_form not in FORMS:
+            raise ValueError(f"constraint_form must be one of {', '.join(FORMS)}, got {self.constraint_form!r}")
+        if self.lambda_update not in LAMBDA_UPDATES:
+            raise ValueError(f"lambda_update must be one of {', '.join(LAMBDA_UPDATES)}, got {self.lambda_update!r}")
+        if self.lambda_max is not None and not self.lambda_max >= self.lambda_init:
+            raise ValueError(f"lambda_max ({self.lambda_max}) must be at least lambda_init ({self.lambda_init})")
 
 
 class GSD(IGConDist):
@@ -41,7 +56,7 @@ class GSD(IGConDist):
 
     def build_models(self, sa_dim: int) -> None:
         super().build_models(sa_dim)
-        self.register("multiplier", LagrangeMultiplier(self.cfg.lambda_init), self.cfg.lambda_lr)
+        self.register("multiplier", LagrangeMultiplier(self.cfg.lambda_init, self.cfg.lambda_max), self.cfg.lambda_lr)
 
     @torch.no_grad()
     def transition_pairs(self, batch: PolicyBatch) -> TransitionPairs:
@@ -59,5 +74,6 @@ class GSD(IGConDist):
             metrics = constrained_decoder_step(
                 self.nets["decoder"], self.opts["decoder"], self.nets["multiplier"], self.opts["multiplier"], pairs,
                 lambda_c=cfg.lambda_c, slack=cfg.slack, batch=cfg.dec_batch, gen=self.gen,
-                grad_clip=cfg.dec_grad_clip)
+                grad_clip=cfg.dec_grad_clip, form=cfg.constraint_form,
+                lambda_update=cfg.lambda_update)
         return metrics

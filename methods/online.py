@@ -33,16 +33,22 @@ from torch import nn
 from gsd_bench.api import Behaviors, Budget, RunContext, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods import configs
-from gsd_bench.methods.blocks import adam, demo_tensors, mlp, observation_normaliser
-from gsd_bench.methods.decoder import GaussianDecoder, decoder_step, infer_demo_latents
+from gsd_bench.methods.blocks import (OBS_NORM_MODES, adam, demo_tensors, mlp, normalise, obs_clip,
+                                      observation_normaliser)
+from gsd_bench.methods.decoder import GaussianDecoder, decoder_step, gaussian_log_prob, infer_demo_latents
 from gsd_bench.methods.discriminators import imitation_reward
 from gsd_bench.methods.ppo import (GaussianPolicy, PPOConfig, Rollout, bc_warmstart, bc_weight, collect_rollout,
-                                   gae, make_optimizer, ppo_update)
+                                   gae, make_optimizer, ppo_update, rl_weight)
 from gsd_bench.types import Trajectory
 
 TRAIN_STATE = "train_state.pt"
 MODEL_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
+DIAGNOSTICS_FILE = "diagnostics.json"
+DIAGNOSED = {"charts/log_q_gain": "log_q_gain", "losses/decoder_log_q": "decoder_log_q",
+             "charts/lambda": "lambda_final", "charts/constraint_violation": "constraint_violation"}
+"""Iteration metrics reported in the run record's ``diagnostics`` (mean over the last iterations)."""
+DIAGNOSTIC_WINDOW = 10
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -77,10 +83,18 @@ class OnlineConfig(PPOConfig):
     """Upper clip of log q in the reward; None = +∞."""
     obs_norm: bool = False
     """Standardise observations with the demos' statistics (Table 2 "Observation norm.")."""
+    obs_norm_mode: str = "floor"
+    """``floor``: (s − mean) / std, a std below 1e-3 left at 1; ``authors``: (s − mean) / √(var + 0.1)
+    clipped to ±10, as the authors' code."""
+    dec_weight_decay: float = 0.0
+    """Decoupled weight decay on the decoder (the authors' only weight-decay knob, ``wd_p``)."""
     checkpoint_every: int = 10
     """Iterations between resumable training checkpoints (when a checkpoint folder is given)."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.obs_norm_mode not in OBS_NORM_MODES:
+            raise ValueError(f"obs_norm_mode must be one of {', '.join(OBS_NORM_MODES)}, got {self.obs_norm_mode!r}")
         if not 0.0 <= self.lambda_i <= 1.0:
             raise ValueError(f"lambda_i must be in [0, 1], got {self.lambda_i}")
         for name in ("latent_dim", "disc_steps", "dec_steps", "ppo_epochs", "minibatch_size", "disc_batch",
@@ -114,8 +128,9 @@ class PolicyBatch:
 class LatentPolicyBehaviors:
     """n behaviours, one fixed latent each, acting greedily (the policy's mean)."""
 
-    def __init__(self, policy: GaussianPolicy, z: np.ndarray, shift: torch.Tensor, scale: torch.Tensor) -> None:
-        self.policy, self.shift, self.scale = policy, shift, scale
+    def __init__(self, policy: GaussianPolicy, z: np.ndarray, shift: torch.Tensor, scale: torch.Tensor,
+                 clip: float | None = None) -> None:
+        self.policy, self.shift, self.scale, self.clip = policy, shift, scale, clip
         self.z = torch.as_tensor(np.asarray(z, dtype=np.float32))
 
     def reset(self) -> None:
@@ -123,7 +138,7 @@ class LatentPolicyBehaviors:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        s = (torch.as_tensor(np.asarray(obs, dtype=np.float32)) - self.shift) / self.scale
+        s = normalise(torch.as_tensor(np.asarray(obs, dtype=np.float32)), self.shift, self.scale, self.clip)
         return self.policy.mean(torch.cat([s, self.z], dim=-1)).numpy()
 
 
@@ -146,6 +161,7 @@ class OnlineImitation:
         self.env_steps_used = 0
         self.nets: dict[str, nn.Module] = {}
         self.opts: dict[str, torch.optim.Optimizer] = {}
+        self.trace = _Trace()
 
     # ----------------------------------------------------------------- hooks (Algorithm 2)
     def build_models(self, sa_dim: int) -> None:
@@ -169,30 +185,37 @@ class OnlineImitation:
         return None
 
     # ----------------------------------------------------------------- shared pieces
-    def register(self, name: str, module: nn.Module, lr: float | None = None) -> nn.Module:
+    def register(self, name: str, module: nn.Module, lr: float | None = None,
+                 weight_decay: float = 0.0) -> nn.Module:
         """Keep ``module`` (and an Adam optimiser over it when ``lr`` is given) for saving."""
         self.nets[name] = module
         if lr is not None:
-            self.opts[name] = adam(module.parameters(), lr=lr)
+            self.opts[name] = adam(module.parameters(), lr=lr, weight_decay=weight_decay)
         return module
 
     def make_decoder(self, sa_dim: int) -> GaussianDecoder:
         cfg = self.cfg
         dec = GaussianDecoder(sa_dim, cfg.latent_dim, cfg.dec_hidden, lipschitz_scale=self.lipschitz_scale())
-        return self.register("decoder", dec, cfg.dec_lr)
+        return self.register("decoder", dec, cfg.dec_lr, cfg.dec_weight_decay)
 
     def disc_input(self, sa: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         return torch.cat([sa, z], dim=-1) if self.conditioned else sa
 
     @torch.no_grad()
-    def rewards(self, batch: PolicyBatch) -> torch.Tensor:
-        """Algorithm 2 line 8: softplus(D_logit) + (1 − λ_I) · clip(log q(z^π | s, a)), flat (M,)."""
+    def rewards(self, batch: PolicyBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        """Algorithm 2 line 8: softplus(D_logit) + (1 − λ_I) · clip(log q(z^π | s, a)), flat (M,),
+        and the batch's reward statistics. ``charts/log_q_gain`` is E[log q(z|s,a) − log p(z)]
+        before clipping: the variational lower bound on I(z; s, a) in nats (0 = a decoder that
+        learned nothing beyond the prior)."""
         imitation = imitation_reward(self.nets["disc"](self.disc_input(batch.sa, batch.z)))
-        log_q = self.nets["decoder"].log_prob(batch.z, batch.sa)
+        raw_log_q = self.nets["decoder"].log_prob(batch.z, batch.sa)
+        log_q = raw_log_q
         if self.cfg.dec_reward_low is not None or self.cfg.dec_reward_high is not None:
             log_q = torch.clamp(log_q, min=self.cfg.dec_reward_low, max=self.cfg.dec_reward_high)
-        self._reward_stats = (float(imitation.mean()), float(log_q.mean()))
-        return imitation + (1.0 - self.cfg.lambda_i) * log_q
+        log_prior = gaussian_log_prob(batch.z, torch.zeros_like(batch.z), torch.zeros_like(batch.z))
+        stats = {"charts/reward_imitation": float(imitation.mean()), "charts/log_q": float(log_q.mean()),
+                 "charts/log_q_gain": float((raw_log_q - log_prior).mean())}
+        return imitation + (1.0 - self.cfg.lambda_i) * log_q, stats
 
     # ----------------------------------------------------------------- Method API
     def set_overrides(self, overrides: dict[str, str]) -> None:
@@ -220,6 +243,11 @@ class OnlineImitation:
     def set_context(self, ctx: RunContext) -> None:
         self.ctx = ctx
 
+    def diagnostics(self) -> dict[str, float]:
+        """What the record shows of training's inner state: the decoder's log q and its gain over
+        the prior (nats), and for GSD λ at the end, its maximum and the constraint-violation rate."""
+        return self.trace.summary()
+
     def fit(self, task: Task, demos: Sequence[Trajectory], *, budget: Budget, seed: int) -> None:
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # the learner is small; the simulator gets the cores (DESIGN §5)
@@ -238,7 +266,8 @@ class OnlineImitation:
         z = np.asarray(z, dtype=np.float32)
         if z.ndim != 2 or z.shape[1] != self.cfg.latent_dim:
             raise ValueError(f"latents must have shape (n, {self.cfg.latent_dim}), got {z.shape}")
-        return LatentPolicyBehaviors(self.nets["policy"], z, self.shift, self.scale)
+        clip = obs_clip(self.cfg.obs_norm_mode) if self.cfg.obs_norm else None
+        return LatentPolicyBehaviors(self.nets["policy"], z, self.shift, self.scale, clip)
 
     def save(self, directory: Path) -> None:
         from safetensors.torch import save
@@ -248,6 +277,7 @@ class OnlineImitation:
         tensors["obs_shift"], tensors["obs_scale"] = self.shift.clone(), self.scale.clone()
         atomic_write_bytes(Path(directory) / MODEL_FILE, save(tensors))
         atomic_write_json(Path(directory) / CONFIG_FILE, self.config())
+        atomic_write_json(Path(directory) / DIAGNOSTICS_FILE, self.trace.to_json())
 
     def load(self, directory: Path, task: Task) -> None:
         from safetensors.torch import load
@@ -262,6 +292,8 @@ class OnlineImitation:
             prefix = f"{name}."
             net.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
         self.shift, self.scale = tensors["obs_shift"], tensors["obs_scale"]
+        diag = Path(directory) / DIAGNOSTICS_FILE
+        self.trace = _Trace.from_json(json.loads(diag.read_text())) if diag.exists() else _Trace()
 
     # ----------------------------------------------------------------- training
     def _build(self, task: Task) -> None:
@@ -282,15 +314,17 @@ class OnlineImitation:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self._build(task)
-        shift, scale = observation_normaliser(demos, self.cfg.obs_norm)
+        shift, scale = observation_normaliser(demos, self.cfg.obs_norm, self.cfg.obs_norm_mode)
         self.shift, self.scale = torch.as_tensor(shift), torch.as_tensor(scale)
-        self.demo = demo_tensors(demos, shift, scale)
+        clip = obs_clip(self.cfg.obs_norm_mode) if self.cfg.obs_norm else None
+        self.demo = demo_tensors(demos, shift, scale, clip)
         horizon = task.horizon
         num_envs = max(1, self.cfg.update_interval // horizon)
         if budget.env_steps < num_envs * horizon:
             num_envs = max(1, budget.env_steps // horizon)
         iterations = max(1, budget.env_steps // (num_envs * horizon))
         self.gen = gen = torch.Generator().manual_seed(seed)
+        self.trace = _Trace()
         start = self._resume(gen) if self.ctx.resume else None
         if start is None:
             start = 0
@@ -304,6 +338,7 @@ class OnlineImitation:
                 env_seed = int(np.random.SeedSequence([seed, it]).generate_state(1)[0])
                 metrics = self._iteration(env, buf, gen, env_seed, progress=it / iterations)
                 metrics["charts/env_steps_per_s"] = num_envs * horizon / (time.perf_counter() - t0)
+                self.trace.add(metrics)
                 reporter.update((it + 1) * num_envs * horizon, metrics)
                 if self.ctx.checkpoint_dir is not None and ((it + 1) % self.cfg.checkpoint_every == 0
                                                             or it + 1 == iterations):
@@ -315,13 +350,16 @@ class OnlineImitation:
         self.env_steps_used = iterations * num_envs * horizon
 
     def _warm_start(self, gen: torch.Generator) -> None:
-        """BC warm start on demo (s, z) with one prior latent per demonstration: the decoder is
-        untrained, so inferred latents would carry no information yet."""
+        """BC warm start on demo (s, z) with prior latents (one per demonstration, or one per
+        transition): the decoder is untrained, so inferred latents would carry no information yet."""
         cfg = self.cfg
         if cfg.bc_warmstart_steps <= 0:
             return
-        z = torch.randn(self.demo.num_demos, cfg.latent_dim, generator=gen)
-        x = torch.cat([self.demo.obs, z[self.demo.demo]], dim=-1)
+        if cfg.bc_warmstart_latent == "transition":
+            z = torch.randn(len(self.demo.obs), cfg.latent_dim, generator=gen)
+        else:
+            z = torch.randn(self.demo.num_demos, cfg.latent_dim, generator=gen)[self.demo.demo]
+        x = torch.cat([self.demo.obs, z], dim=-1)
         self.bc_warmstart_mse = bc_warmstart(self.nets["policy"], x, self.demo.acts, steps=cfg.bc_warmstart_steps,
                                              lr=cfg.bc_warmstart_lr, minibatch=cfg.minibatch_size, gen=gen)
 
@@ -331,14 +369,16 @@ class OnlineImitation:
         # --- rollout (line 3): z^π ~ N(0, I), one episode per copy
         buf.z.copy_(torch.randn(buf.num_envs, cfg.latent_dim, generator=gen))
         collect_rollout(env, policy, buf, seed=env_seed, shift=self.shift, scale=self.scale,
-                        low=self.low, high=self.high, gen=gen)
+                        low=self.low, high=self.high, gen=gen,
+                        clip=obs_clip(cfg.obs_norm_mode) if cfg.obs_norm else None)
         batch = self._policy_batch(buf, progress)
         # --- the two hooks (lines 4–7)
         metrics = self.update_discriminator(batch)
         metrics |= self.update_decoder(batch)
         # --- rewards from the updated D and q, then GAE (horizon end = terminal, see ppo.py)
         T, N = buf.horizon, buf.num_envs
-        rewards = self.rewards(batch).reshape(T, N)
+        rewards, reward_stats = self.rewards(batch)
+        rewards = rewards.reshape(T, N)
         with torch.no_grad():
             values = value(batch.x).reshape(T, N)
         adv, ret = gae(rewards, values, cfg.gamma, cfg.gae_lambda)
@@ -348,8 +388,8 @@ class OnlineImitation:
         if w > 0:
             bc = (torch.cat([self.demo.obs, batch.demo_latents[self.demo.demo]], dim=-1), self.demo.acts, w)
         metrics |= ppo_update(policy, value, self.opts["ppo"], x=batch.x, raw=batch.raw, advantages=adv.reshape(-1),
-                              returns=ret.reshape(-1), cfg=cfg, gen=gen, bc=bc)
-        metrics["charts/reward_imitation"], metrics["charts/log_q"] = self._reward_stats
+                              returns=ret.reshape(-1), cfg=cfg, gen=gen, bc=bc, rl_weight=rl_weight(cfg, progress))
+        metrics |= reward_stats
         metrics["charts/bc_weight"] = w
         return metrics
 
@@ -374,6 +414,7 @@ class OnlineImitation:
             "nets": {k: v.state_dict() for k, v in self.nets.items()},
             "opts": {k: v.state_dict() for k, v in self.opts.items()},
             "generator": gen.get_state(),
+            "trace": json.dumps(self.trace.to_json()),
         }
         buf = io.BytesIO()
         torch.save(state, buf)
@@ -392,7 +433,39 @@ class OnlineImitation:
         for k, opt in self.opts.items():
             opt.load_state_dict(state["opts"][k])
         gen.set_state(state["generator"])
+        if "trace" in state:
+            self.trace = _Trace.from_json(json.loads(state["trace"]))
         return int(state["iteration"])
+
+
+class _Trace:
+    """The diagnosed metrics of the last ``DIAGNOSTIC_WINDOW`` iterations and λ's running maximum."""
+
+    def __init__(self, recent: dict[str, list[float]] | None = None, lambda_max: float | None = None) -> None:
+        self.recent = {k: list(v) for k, v in (recent or {}).items()}
+        self.lambda_max = lambda_max
+
+    def add(self, metrics: dict[str, float]) -> None:
+        for key, name in DIAGNOSED.items():
+            if key in metrics:
+                self.recent[name] = (self.recent.get(name, []) + [float(metrics[key])])[-DIAGNOSTIC_WINDOW:]
+        if "charts/lambda" in metrics:
+            self.lambda_max = max(self.lambda_max or 0.0, float(metrics["charts/lambda"]))
+
+    def summary(self) -> dict[str, float]:
+        out = {name: float(np.mean(v)) for name, v in self.recent.items() if v}
+        if "lambda_final" in self.recent:
+            out["lambda_final"] = self.recent["lambda_final"][-1]
+        if self.lambda_max is not None:
+            out["lambda_max"] = self.lambda_max
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {"recent": self.recent, "lambda_max": self.lambda_max}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "_Trace":
+        return cls(data.get("recent"), data.get("lambda_max"))
 
 
 class _Reporter:

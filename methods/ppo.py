@@ -23,12 +23,16 @@ import torch
 from torch import nn
 
 from gsd_bench.api import BatchedEnv
-from gsd_bench.methods.blocks import adam, mlp, sample_rows
+from gsd_bench.methods.blocks import adam, mlp, normalise, sample_rows
 
 __all__ = [
     "PPOConfig", "GaussianPolicy", "Rollout", "collect_rollout", "gae", "ppo_update",
-    "bc_weight", "bc_warmstart", "make_optimizer",
+    "bc_weight", "bc_warmstart", "make_optimizer", "rl_weight",
 ]
+
+
+BC_MIXINGS = ("additive", "convex")
+WARMSTART_LATENTS = ("demo", "transition")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,11 +71,24 @@ class PPOConfig:
     """PPOBC behaviour-cloning weight w; 0 gives plain PPO (Table 2)."""
     bc_halflife: float = 0.1
     """PPOBC half-life as a fraction of the training budget (Table 2)."""
+    bc_mixing: str = "additive"
+    """PPOBC's mix with β = 0.5^(progress / halflife): ``additive`` PPO + w·β·BC, or ``convex``
+    (1 − β)·PPO + β·w·BC as the authors' code (training opens as pure BC)."""
     bc_warmstart_steps: int = 10_000
     """Gradient steps of BC warm start before online training (Table 1 "BC warmstart epochs",
     read as minibatch steps)."""
     bc_warmstart_lr: float = 1e-3
     """Adam learning rate of the BC warm start (not in the paper)."""
+    bc_warmstart_latent: str = "demo"
+    """Latents of the BC warm start: ``demo`` (one prior z per demonstration) or ``transition``
+    (a fresh prior z per transition, as the authors' code: the policy starts out ignoring z)."""
+
+    def __post_init__(self) -> None:
+        if self.bc_mixing not in BC_MIXINGS:
+            raise ValueError(f"bc_mixing must be one of {', '.join(BC_MIXINGS)}, got {self.bc_mixing!r}")
+        if self.bc_warmstart_latent not in WARMSTART_LATENTS:
+            raise ValueError(f"bc_warmstart_latent must be one of {', '.join(WARMSTART_LATENTS)}, "
+                             f"got {self.bc_warmstart_latent!r}")
 
 
 class GaussianPolicy(nn.Module):
@@ -142,10 +159,10 @@ class Rollout:
 @torch.no_grad()
 def collect_rollout(env: BatchedEnv, policy: GaussianPolicy, buf: Rollout, *, seed: int,
                     shift: torch.Tensor, scale: torch.Tensor, low: torch.Tensor, high: torch.Tensor,
-                    gen: torch.Generator) -> None:
+                    gen: torch.Generator, clip: float | None = None) -> None:
     """Run one episode in every copy with the latents already in ``buf.z``; fill ``buf``."""
     obs, _ = env.reset(seed=seed)
-    buf.obs[0] = (torch.as_tensor(obs, dtype=torch.float32) - shift) / scale
+    buf.obs[0] = normalise(torch.as_tensor(obs, dtype=torch.float32), shift, scale, clip)
     std = torch.exp(policy.log_std)
     for t in range(buf.horizon):
         mean = policy.mean(torch.cat([buf.obs[t], buf.z], dim=-1))
@@ -153,7 +170,7 @@ def collect_rollout(env: BatchedEnv, policy: GaussianPolicy, buf: Rollout, *, se
         act = torch.clamp(raw, low, high)
         buf.raw[t], buf.acts[t] = raw, act
         obs, _, _ = env.step(act.numpy())
-        buf.obs[t + 1] = (torch.as_tensor(obs, dtype=torch.float32) - shift) / scale
+        buf.obs[t + 1] = normalise(torch.as_tensor(obs, dtype=torch.float32), shift, scale, clip)
 
 
 def gae(rewards: torch.Tensor, values: torch.Tensor, gamma: float, lam: float,
@@ -180,10 +197,20 @@ def bc_weight(cfg: PPOConfig, progress: float) -> float:
     return cfg.bc_weight * 0.5 ** (progress / cfg.bc_halflife)
 
 
+def rl_weight(cfg: PPOConfig, progress: float) -> float:
+    """The PPO term's weight: 1 (``additive``), or 1 − 0.5^(progress / halflife) (``convex``)."""
+    if cfg.bc_weight <= 0 or cfg.bc_mixing == "additive":
+        return 1.0
+    return 1.0 - 0.5 ** (progress / cfg.bc_halflife)
+
+
 def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimizer, *, x: torch.Tensor,
                raw: torch.Tensor, advantages: torch.Tensor, returns: torch.Tensor, cfg: PPOConfig,
-               gen: torch.Generator, bc: tuple[torch.Tensor, torch.Tensor, float] | None = None) -> dict[str, float]:
-    """Clipped-surrogate PPO on flat samples (M, …); ``bc`` = (demo inputs, demo actions, weight).
+               gen: torch.Generator, bc: tuple[torch.Tensor, torch.Tensor, float] | None = None,
+               rl_weight: float = 1.0) -> dict[str, float]:
+    """Clipped-surrogate PPO on flat samples (M, …); ``bc`` = (demo inputs, demo actions, weight);
+    ``rl_weight`` scales the policy-gradient and entropy terms (PPOBC's convex mix; the value
+    loss keeps its weight).
 
     With PPOBC the minibatch's demo rows go through the policy in the same forward pass as its
     policy rows (one 2·mb-row pass instead of two mb-row passes: the nets are small enough that
@@ -211,7 +238,10 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
             surrogate = torch.min(ratio * adv_mb, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv_mb)
             pg_loss = -surrogate.mean()
             v_loss = (value(x_mb).squeeze(-1) - returns[idx]).pow(2).mean()
-            loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * policy.entropy()
+            if rl_weight == 1.0:
+                loss = pg_loss + cfg.value_coef * v_loss - cfg.entropy_coef * policy.entropy()
+            else:
+                loss = rl_weight * (pg_loss - cfg.entropy_coef * policy.entropy()) + cfg.value_coef * v_loss
             if use_bc:
                 loss = loss + bc[2] * bc_loss
             opt.zero_grad(set_to_none=True)

@@ -311,9 +311,11 @@ def test_reward_is_softplus_of_the_logit_plus_one_minus_lambda_i_times_clipped_l
     m.set_overrides({"lambda_i": "0.7", "dec_reward_low": "-2", "dec_reward_high": "1"})
     m.nets = {"disc": FirstColumn(), "decoder": SecondColumnLogQ()}
     sa = torch.tensor([[0.0, 0.5], [2.0, -5.0], [-1.0, 3.0]])
-    r = m.rewards(policy_batch(sa, torch.zeros(3, 2)))
+    r, stats = m.rewards(policy_batch(sa, torch.zeros(3, 2)))
     expected = torch.log1p(torch.exp(sa[:, 0])) + 0.3 * torch.tensor([0.5, -2.0, 1.0])
     assert torch.allclose(r, expected, atol=1e-6)
+    # the gain over the prior is taken before the clip: log q = (0.5, -5, 3), log p(0) = -log 2π
+    assert stats["charts/log_q_gain"] == pytest.approx((0.5 - 5.0 + 3.0) / 3 + math.log(2 * math.pi), abs=1e-5)
 
 
 def test_conditioned_methods_reward_with_the_policys_own_latent():
@@ -325,7 +327,7 @@ def test_conditioned_methods_reward_with_the_policys_own_latent():
         m.set_overrides({"lambda_i": "1.0"})  # imitation term only
         m.nets = {"disc": LastColumn(), "decoder": SecondColumnLogQ()}
         z = torch.tensor([[0.0, -3.0], [0.0, 4.0]])
-        r = m.rewards(policy_batch(torch.zeros(2, 2), z))
+        r, _ = m.rewards(policy_batch(torch.zeros(2, 2), z))
         assert torch.allclose(r, torch.log1p(torch.exp(z[:, 1])), atol=1e-6), cls.__name__
 
 

@@ -1,0 +1,224 @@
+"""``gsd-bench tune``: the paper's tuning protocol (App. C.3) as a feature.
+
+Each method's sweep lists come from its domain preset (``"sweeps"`` in
+``methods/presets/<domain>.json``: a key's list, or one list per split); only keys that are fields
+of the method's config count, so IG sweeps λ_I while GSD and the Lipz variants sweep λ_I × λ_C.
+Every grid point is an ordinary sweep into its own folder ``<out>/<point>/`` (a folder holds one
+record per method and seed), so resuming, retries and staleness work as in ``gsd-bench sweep``.
+
+Then one config per (method, domain, split, tier) is selected by a declared rule:
+
+- ``train`` (the default, never looks at the test intervals): the least mean over seeds of the
+  *train*-midpoint average recovery error at K = 10, among the points whose mean normalised
+  return is within ``RETURN_TOLERANCE`` of the best point's (so a point cannot win by giving up
+  the task);
+- ``paper`` (App. C.3, **selection on the test split**): the least mean over seeds of the *test*
+  average recovery error at K = 10. Its numbers are optimistic by construction, and every table
+  that shows them says so.
+
+The selection is written to ``<out>/selection.json``; ``gsd-bench leaderboard`` reads it and
+shows each selected point as its own row (``method [rule]``) plus the whole grid as a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+RULES = ("train", "paper")
+RETURN_TOLERANCE = 0.05
+SELECTION_FILE = "selection.json"
+RULE_DOCS = {
+    "train": "least train-midpoint avg recovery error at K=10 among points within 0.05 of the best return "
+             "(never looks at the test intervals)",
+    "paper": "least TEST avg recovery error at K=10 (paper App. C.3: selection on the test split, optimistic)",
+}
+
+
+class TuneError(ValueError):
+    pass
+
+
+def sweep_lists(method: str, domain: str, split: str) -> dict[str, list[Any]]:
+    """The preset's sweep lists that apply to ``method`` on this domain and split (typed)."""
+    from gsd_bench.methods import configs
+    from gsd_bench.plugins import make_method
+
+    data = configs.load_preset_file(domain) or {}
+    config_cls = getattr(make_method(method), "Config", None)
+    if config_cls is None or not dataclasses.is_dataclass(config_cls):
+        return {}
+    fields = {f.name for f in dataclasses.fields(config_cls)}
+    out = {}
+    for key, values in (data.get("sweeps") or {}).items():
+        if key not in fields:
+            continue
+        if isinstance(values, dict):
+            values = values.get(split)
+        if isinstance(values, list) and values:
+            out[key] = [configs.typed_values(config_cls, {key: v}, where=f"preset {domain} sweeps")[key] for v in values]
+    return out
+
+
+def grid_points(method: str, domain: str, split: str) -> list[dict[str, str]]:
+    """Every combination of the sweep lists, as ``--set`` overrides (one empty point if none)."""
+    lists = sweep_lists(method, domain, split)
+    keys = sorted(lists)
+    return [{k: _text(v) for k, v in zip(keys, combo)} for combo in itertools.product(*(lists[k] for k in keys))]
+
+
+def _text(value: Any) -> str:
+    return json.dumps(list(value)) if isinstance(value, tuple) else str(value)
+
+
+def point_label(overrides: dict[str, str]) -> str:
+    """A grid point's folder name, e.g. ``lambda_c=0.5,lambda_i=0.99`` (``preset`` for none)."""
+    return ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "preset"
+
+
+@dataclass(frozen=True)
+class PointScore:
+    """One grid point of one (method, domain, split, tier) over its seeds."""
+
+    overrides: dict[str, str]
+    seeds: tuple[int, ...]
+    test_k10: float
+    train_k10: float
+    normalized_return: float
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {"seeds": list(self.seeds)}
+
+
+def score_points(records: Iterable[dict[str, Any]]) -> dict[tuple[str, str, str, str], list[PointScore]]:
+    """Group records by (method, domain, split, budget) and grid point; means over seeds."""
+    groups: dict[tuple, dict[str, list[dict]]] = {}
+    for r in records:
+        key = (r["method"], r["domain"], r["split"], r["budget"])
+        groups.setdefault(key, {}).setdefault(json.dumps(r.get("overrides") or {}, sort_keys=True), []).append(r)
+    out = {}
+    for key, points in groups.items():
+        out[key] = [PointScore(overrides=json.loads(sig), seeds=tuple(sorted(int(r["seed"]) for r in recs)),
+                               test_k10=_mean(r["recovery_error"]["average"]["10"] for r in recs),
+                               train_k10=_mean(r["train_recovery_error"]["average"]["10"] for r in recs),
+                               normalized_return=_mean(r["normalized_return"] for r in recs))
+                    for sig, recs in sorted(points.items())]
+    return out
+
+
+def _mean(values: Iterable[float]) -> float:
+    v = [float(x) for x in values]
+    return sum(v) / len(v)
+
+
+def select(points: list[PointScore], rule: str) -> PointScore:
+    """The point a rule picks (ties: the first in the grid's sorted order)."""
+    if rule == "paper":
+        return min(points, key=lambda p: p.test_k10)
+    if rule == "train":
+        best_return = max(p.normalized_return for p in points)
+        eligible = [p for p in points if p.normalized_return >= best_return - RETURN_TOLERANCE]
+        return min(eligible, key=lambda p: p.train_k10)
+    raise TuneError(f"unknown selection rule {rule!r}; valid rules: {', '.join(RULES)}")
+
+
+def selection(records: list[dict[str, Any]], rules: Iterable[str] = RULES) -> list[dict[str, Any]]:
+    """One entry per (method, domain, split, budget, rule): the chosen overrides and the grid."""
+    out = []
+    for (method, domain, split, budget), points in sorted(score_points(records).items()):
+        seeds = {p.seeds for p in points}
+        for rule in rules:
+            chosen = select(points, rule)
+            out.append({"method": method, "domain": domain, "split": split, "budget": budget, "rule": rule,
+                        "rule_doc": RULE_DOCS[rule], "overrides": chosen.overrides, "seeds": list(chosen.seeds),
+                        "same_seeds_everywhere": len(seeds) == 1, "grid": [p.to_json() for p in points]})
+    return out
+
+
+def load_selection(path: Path) -> list[dict[str, Any]]:
+    """A ``selection.json`` written by ``gsd-bench tune``; a malformed one raises naming the file."""
+    try:
+        data = json.loads(Path(path).read_text())
+        entries = data["selected"]
+        for e in entries:
+            if not {"method", "domain", "split", "budget", "rule", "overrides"} <= set(e):
+                raise KeyError("method/domain/split/budget/rule/overrides")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise TuneError(f"{path} is not a tuning selection ({exc}); re-run `gsd-bench tune` to rewrite it") from exc
+    return entries
+
+
+def add_parser(subparsers) -> None:
+    from gsd_bench.api import TIERS
+
+    s = subparsers.add_parser(
+        "tune", help="run each method's preset sweep lists and select one config per rule (paper App. C.3)",
+        description="Expand each method's sweep lists from its domain preset into a grid, sweep every point "
+                    "into <out>/<point>/ (resumable), and select one config per (method, domain, split) by "
+                    "each rule: 'train' (never looks at the test intervals) and 'paper' (App. C.3: test split).")
+    s.add_argument("--methods", required=True, help="comma-separated method names")
+    s.add_argument("--domains", default="pointmaze", help="comma-separated domains (default: pointmaze)")
+    s.add_argument("--splits", default="interpolation,extrapolation", help="comma-separated splits (default: both)")
+    s.add_argument("--seeds", default="0-4", help="seeds, e.g. 0-4 (default: 0-4, as the paper)")
+    s.add_argument("--budget", default="quick", choices=TIERS, help="budget tier (default: quick)")
+    s.add_argument("--out", default="results/tuning", help="tuning folder (default: results/tuning)")
+    s.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
+    s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
+    s.add_argument("--address", help="Ray cluster address")
+    s.add_argument("--retries", type=int, default=1, help="retries of a failed job (default: 1)")
+    s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
+    s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
+    s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    s.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from gsd_bench.io import atomic_write_json
+    from gsd_bench.leaderboard import load_records
+    from gsd_bench.sweep import check_jobs, expand_grid, parse_seeds, print_summary, split_list, sweep
+
+    methods, domains, splits = split_list(args.methods), split_list(args.domains), split_list(args.splits)
+    for name, values in (("--methods", methods), ("--domains", domains), ("--splits", splits)):
+        if not values:
+            raise argparse.ArgumentTypeError(f"{name} lists nothing")
+    seeds = parse_seeds(args.seeds)
+    out = Path(args.out)
+    by_point: dict[str, list] = {}
+    for d in domains:
+        for s in splits:
+            for m in methods:
+                for point in grid_points(m, d, s):
+                    by_point.setdefault(point_label(point), []).extend(
+                        expand_grid([m], [d], [s], seeds, args.budget, {m: point}))
+    jobs = [j for js in by_point.values() for j in js]
+    check_jobs(jobs)
+    if args.dry_run:
+        for label, js in by_point.items():
+            print(f"{label}: {len(js)} jobs ({', '.join(sorted({j.method for j in js}))}) → {out / label}")
+        return 0
+    failed = 0
+    if not args.select_only:
+        for label, js in by_point.items():
+            summary = sweep(js, out / label, backend=args.backend, workers=args.workers, retries=args.retries,
+                            address=args.address, progress=not args.no_progress)
+            print_summary(summary)
+            failed += len(summary.failed)
+    wanted = {(j.method, j.domain, j.split, j.budget, json.dumps(j.overrides, sort_keys=True)) for j in jobs}
+    records = [r for r in load_records(out) if (r["method"], r["domain"], r["split"], r["budget"],
+                                                json.dumps(r.get("overrides") or {}, sort_keys=True)) in wanted]
+    if not records:
+        raise TuneError(f"no finished records of this grid under {out}; run without --select-only first")
+    chosen = selection(records)
+    previous = load_selection(out / SELECTION_FILE) if (out / SELECTION_FILE).exists() else []
+    mine = {(e["method"], e["domain"], e["split"], e["budget"], e["rule"]) for e in chosen}
+    kept = [e for e in previous if (e["method"], e["domain"], e["split"], e["budget"], e["rule"]) not in mine]
+    atomic_write_json(out / SELECTION_FILE, {"rules": RULE_DOCS, "selected": kept + chosen})
+    for e in chosen:
+        print(f"{e['domain']}/{e['split']}/{e['method']} [{e['rule']}]: {point_label(e['overrides'])}")
+    print(f"wrote {out / SELECTION_FILE}")
+    return 1 if failed else 0

@@ -19,6 +19,9 @@ and, optionally,
   methods, for latent-space maps (one behaviour per row of z, shape (n, latent_dim));
 - ``diagnostics(self) -> dict[str, float]`` — training diagnostics stored in the run record
   (the online methods report the decoder's log q, its gain over the prior and GSD's λ);
+- ``legacy_config: dict`` — for options added after records were made, the value that
+  reproduces what runs did before the option existed (a sweep reads a key an old record's
+  config lacks at this value when it checks whether the record is stale);
 - ``learns: bool`` class attribute — ``False`` for methods that need no training (oracles).
 
 Methods register under the entry-point group ``gsd_bench.methods`` (see README) or are named on

@@ -1,4 +1,4 @@
-"""The evaluator: roll out a behaviour pool and compute the protocol's metrics (DESIGN §2)."""
+"""The evaluator: roll out a behaviour pool and compute the protocol's metrics (README "The protocol")."""
 
 from __future__ import annotations
 

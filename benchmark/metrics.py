@@ -1,4 +1,4 @@
-"""The protocol's metrics (DESIGN §2, paper §6.1 and App. E)."""
+"""The protocol's metrics (README "The protocol", paper §6.1 and App. E)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Factor intervals, the interpolation / extrapolation splits and demo factor sampling (DESIGN §2)."""
+"""Factor intervals, the interpolation / extrapolation splits and demo factor sampling (README "The protocol")."""
 
 from __future__ import annotations
 

@@ -200,16 +200,25 @@ def is_stale(job: "JobSpec", record: dict[str, Any]) -> bool:
     """The record's config differs from the one its method would run with today (e.g. a preset
     in ``methods/presets/`` changed since): its numbers no longer describe this job. A job key
     covers only the job's spec, so this is what makes a sweep re-run such records. A record that
-    stores no config, or a method that cannot say its config beforehand, is never stale."""
+    stores no config, or a method that cannot say its config beforehand, is never stale.
+
+    A key the stored config lacks (the option did not exist when the record was made) is read at
+    the method's ``legacy_config`` value — the setting that reproduces what runs did before the
+    option existed — so adding an option does not make every old record stale, while changing
+    its default does."""
     config = record.get("config")
     if not isinstance(config, dict):
         return False
     planned = _planned_config(job.method, job.domain, job.split, tuple(sorted(job.overrides.items())))
-    return planned is not None and _canonical(config) != planned
+    if planned is None:
+        return False
+    text, legacy = planned
+    return _canonical({**legacy, **config}) != text
 
 
 @functools.lru_cache(maxsize=None)
-def _planned_config(method: str, domain: str, split: str, overrides: tuple[tuple[str, str], ...]) -> str | None:
+def _planned_config(method: str, domain: str, split: str,
+                    overrides: tuple[tuple[str, str], ...]) -> tuple[str, dict[str, Any]] | None:
     from gsd_bench.api import planned_config
     from gsd_bench.runner import apply_overrides, make_method
 
@@ -219,7 +228,10 @@ def _planned_config(method: str, domain: str, split: str, overrides: tuple[tuple
         planned = planned_config(instance, domain, split)
     except Exception:  # an unloadable method or bad override fails at run time, with its own message
         return None
-    return None if planned is None else _canonical(planned)
+    if planned is None:
+        return None
+    legacy = {k: v for k, v in (getattr(instance, "legacy_config", None) or {}).items() if k in planned}
+    return _canonical(planned), legacy
 
 
 def _canonical(config: Any) -> str:

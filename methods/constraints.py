@@ -5,9 +5,11 @@ For a policy transition ⟨s, a⟩ → ⟨s', a'⟩ (a' = the policy's greedy ac
     δ = f(s,a) · [λ_C · ‖s⊕a − s'⊕a'‖ · f(s',a') − ‖μ(s,a) − μ(s',a')‖]   (≥ 0 when satisfied)
 
 The decoder maximises J^E = E[log q(z|s,a) + λ · min(δ, ε)] and the multiplier λ = exp(log λ)
-does gradient *descent* on J^E, so λ grows while δ < ε (violated) and shrinks through the slack ε
-when every δ ≥ ε. Distances are plain Euclidean norms, as printed in Eq. 2 (the authors' code
-compared squared distances; DESIGN §4 leaves the choice to us).
+does gradient *descent* on its constraint term: E[min(δ, ε)] as Algorithm 2 (``slack``: λ grows
+while any pair is violated by more than the others' slack ε) or E[δ] (``mean``, GSD's default:
+λ grows while the pairs violate on average). Distances are plain norms as printed in Eq. 2
+(``norm``) or squared as in the authors' code (``squared``, GSD's default); why both defaults is
+in ``gsd.py`` and docs/gsd-fidelity.md.
 """
 
 from __future__ import annotations
@@ -23,9 +25,10 @@ from gsd_bench.methods.decoder import GaussianDecoder, gaussian_log_prob
 
 
 FORMS = ("norm", "squared")
-LAMBDA_UPDATES = ("slack", "mean")
+LAMBDA_UPDATES = ("slack", "mean", "rate")
 """What λ descends on: ``slack`` E[min(δ, ε)] (Algorithm 2: grows while any pair is violated by
-more than the others' ε) or ``mean`` E[δ] (grows only while the pairs violate on average)."""
+more than the others' ε), ``mean`` E[δ] (grows only while the pairs violate on average) or
+``rate`` τ − P(δ < 0) (a chance constraint: grows while more than a fraction τ of pairs violate)."""
 
 
 def relevance_delta(f_sa: torch.Tensor, f_next: torch.Tensor, pair_distance: torch.Tensor,
@@ -95,7 +98,7 @@ def constrained_decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimize
                              lambda_opt: torch.optim.Optimizer, pairs: TransitionPairs, *, lambda_c: float,
                              slack: float, batch: int, gen: torch.Generator,
                              grad_clip: float | None, form: str = "norm",
-                             lambda_update: str = "slack") -> dict[str, float]:
+                             lambda_update: str = "slack", violation_target: float = 0.1) -> dict[str, float]:
     """One ascent step of the decoder on J^E and one descent step of λ (Algorithm 2 line 7)."""
     i = sample_rows(len(pairs.sa), batch, gen)
     mu, log_std = decoder(pairs.sa[i])
@@ -110,7 +113,12 @@ def constrained_decoder_step(decoder: GaussianDecoder, opt: torch.optim.Optimize
     if grad_clip is not None:
         nn.utils.clip_grad_norm_(decoder.parameters(), grad_clip)
     opt.step()
-    lam = multiplier_step(multiplier, lambda_opt, term if lambda_update == "slack" else delta)
+    if lambda_update == "slack":
+        lam = multiplier_step(multiplier, lambda_opt, term)
+    elif lambda_update == "mean":
+        lam = multiplier_step(multiplier, lambda_opt, delta)
+    else:  # mean of (1[δ ≥ 0] − (1 − τ)) = τ − P(δ < 0)
+        lam = multiplier_step(multiplier, lambda_opt, (delta.detach() >= 0).float() - (1.0 - violation_target))
     delta = delta.detach()
     return {"losses/decoder_log_q": float(log_q.detach().mean()), "charts/constraint_delta": float(delta.mean()),
             "charts/constraint_violation": float((delta < 0).float().mean()), "charts/lambda": lam}

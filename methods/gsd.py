@@ -2,10 +2,24 @@
 
     3    z^π ~ N(0, I), τ^π with π(·|·, z^π); z^ξ per demo from q (product of Gaussians)
     4–5  f, g, b exactly as IG+ConDist (D = σ(λ_S [f + g] + b), BCE + GP + distillation penalty)
-    6    δ = f(s,a) · [λ_C ‖s⊕a − s'⊕a'‖ f(s',a') − ‖μ(s,a) − μ(s',a')‖],  a' = greedy π(s', z^π)
+    6    δ = f(s,a) · [(λ_C ‖s⊕a − s'⊕a'‖ f(s',a'))² − ‖μ(s,a) − μ(s',a')‖²],  a' = greedy π(s', z^π)
          J^E = E_π[log q(z^π | s, a) + λ · min(δ, ε)]
-    7    q ← ascent on J^E;  λ ← descent on J^E (grows while δ < ε)
+    7    q ← ascent on J^E;  λ ← descent on E_π[δ] (grows while the pairs violate on average)
     8    r = softplus(D_logit(s, a, z^π)) + (1 − λ_I) · log q(z^π | s, a)
+
+Two departures from Eq. 2 and Algorithm 2 as printed, each chosen by measurement (docs/gsd-fidelity.md):
+
+- **Squared distances** (as the authors' code). With plain norms every violated pair pushes
+  μ(s,a) − μ(s',a') with a force of constant size λ·f whatever the gap, an L1-like pull that
+  drives μ to a constant: on PointMaze the decoder's log-likelihood gain over the prior was
+  0.22 nats against IG+ConDist's 1.61 in the same runs, so GSD's diversity reward was nearly a
+  constant. The squared form has the same feasible set (‖Δμ‖ ≤ λ_C d f') and a force ∝ ‖Δμ‖.
+- **λ on the mean of δ**, not of min(δ, ε). With ε = 1e-6, E[min(δ, ε)] is negative whenever
+  any pair is violated, so λ grows without bound (PointMaze 100 → ~1,000 in the quick tier,
+  DriveLaneshift's paper tier 500 → ~19,000). Descending on E[δ] enforces the constraint in
+  expectation — the f-weighted mean squared latent speed may not exceed the f-weighted mean
+  squared allowance — and λ has an equilibrium (it stayed within 3 % of its initial value).
+  The decoder still maximises min(δ, ε) per pair, so over-satisfying pairs earn nothing.
 """
 
 from __future__ import annotations
@@ -31,12 +45,14 @@ class GSDConfig(IGConDistConfig):
     """Adam learning rate of log λ (Table 1)."""
     slack: float = 1e-6
     """Constraint slack ε in min(δ, ε) (Table 1)."""
-    constraint_form: str = "norm"
-    """Distances in Eq. 2: ``norm`` (as printed) or ``squared`` (as the authors' code)."""
+    constraint_form: str = "squared"
+    """Distances in Eq. 2: ``squared`` (the authors' code; adopted) or ``norm`` (as printed)."""
     lambda_max: float | None = None
     """Upper bound on λ (None: unbounded, as the paper)."""
-    lambda_update: str = "slack"
-    """λ descends on ``slack`` E[min(δ, ε)] (Algorithm 2) or ``mean`` E[δ]."""
+    lambda_update: str = "mean"
+    """λ descends on ``mean`` E[δ] (adopted), ``slack`` E[min(δ, ε)] (Algorithm 2) or ``rate`` τ − P(δ < 0)."""
+    violation_target: float = 0.1
+    """τ of ``lambda_update = rate``: the fraction of violated pairs λ settles at."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -75,5 +91,5 @@ class GSD(IGConDist):
                 self.nets["decoder"], self.opts["decoder"], self.nets["multiplier"], self.opts["multiplier"], pairs,
                 lambda_c=cfg.lambda_c, slack=cfg.slack, batch=cfg.dec_batch, gen=self.gen,
                 grad_clip=cfg.dec_grad_clip, form=cfg.constraint_form,
-                lambda_update=cfg.lambda_update)
+                lambda_update=cfg.lambda_update, violation_target=cfg.violation_target)
         return metrics

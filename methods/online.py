@@ -13,7 +13,7 @@ A method subclasses ``OnlineImitation`` and supplies ``build_models`` and the tw
 the Method API (fit / behaviors / save / load / checkpoints / logging) live here once.
 
 Why (1 − λ_I): the paper's tables list λ_I = 0.7 … 0.99, but in the authors' code the decoder
-reward's weight is 1 − c with c that number (DESIGN §4); ``lambda_i`` here is the table's number.
+reward's weight is 1 − c with c that number (docs/gsd-fidelity.md); ``lambda_i`` here is the table's number.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class OnlineConfig(PPOConfig):
     """Hyperparameters shared by the InfoGAIL family (paper Tables 1–2)."""
 
     lambda_i: float = 0.9
-    """The tables' λ_I ∈ [0, 1]; the decoder reward's weight is 1 − λ_I (DESIGN §4)."""
+    """The tables' λ_I ∈ [0, 1]; the decoder reward's weight is 1 − λ_I (docs/gsd-fidelity.md)."""
     latent_dim: int = 2
     """Dimension of the latent z (prior N(0, I))."""
     disc_lr: float = 1e-3
@@ -150,6 +150,13 @@ class OnlineImitation:
     conditioned: ClassVar[bool] = False
     """Whether the discriminator sees z (its input is s⊕a⊕z instead of s⊕a)."""
     latent_dim = 2
+    legacy_config: ClassVar[dict[str, Any]] = {
+        "bc_mixing": "additive", "bc_warmstart_latent": "demo", "obs_norm_mode": "floor", "dec_weight_decay": 0.0,
+        "constraint_form": "norm", "lambda_max": None, "lambda_update": "slack",
+        "violation_target": 0.1,
+    }
+    """Options added after the first records, at the values every earlier run used (the GSD
+    constraint's included: a key a method's config lacks is ignored)."""
     iteration_hook: ClassVar[Callable[["OnlineImitation", int], None] | None] = None
     """Instrumentation seam called after every iteration (tests inject interruptions here)."""
 
@@ -250,7 +257,7 @@ class OnlineImitation:
 
     def fit(self, task: Task, demos: Sequence[Trajectory], *, budget: Budget, seed: int) -> None:
         threads = torch.get_num_threads()
-        torch.set_num_threads(1)  # the learner is small; the simulator gets the cores (DESIGN §5)
+        torch.set_num_threads(1)  # the learner is small; the simulator gets the cores (README "Speed")
         try:
             self._fit(task, demos, budget, seed)
         finally:

@@ -1,4 +1,4 @@
-"""Reference rows that calibrate every table (DESIGN §2).
+"""Reference rows that calibrate every table (README "The protocol").
 
 - ``oracle-full``: the expert with ω drawn uniformly from all of Ω — the floor a method can reach.
 - ``oracle-train``: the expert with ω drawn uniformly from the train intervals only — a perfect

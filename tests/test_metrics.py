@@ -67,3 +67,29 @@ def test_knn_entropy_grows_with_spread():
     narrow = knn_entropy(rng.uniform(0, 1, 100), k=50)
     wide = knn_entropy(rng.uniform(0, 10, 100), k=50)
     assert wide - narrow == pytest.approx(np.log(10), abs=0.3)
+
+
+def test_knn_entropy_excludes_the_point_itself_and_floors_ties():
+    from gsd_bench.metrics import KNN_FLOOR
+
+    # evenly spaced 0, 1, …, 9: the 2nd-nearest *other* point is at distance 1 (one on each side),
+    # except at the two ends, where it is 2 (counting the point itself would give 1 everywhere)
+    v = np.arange(10.0)
+    expected = np.mean(np.log([2, 1, 1, 1, 1, 1, 1, 1, 1, 2]))
+    assert knn_entropy(v, k=2) == pytest.approx(expected)
+    # a collapsed pool: every distance 0 → the floor, finite and lowest
+    assert knn_entropy(np.zeros(60), k=50) == pytest.approx(np.log(KNN_FLOOR))
+    with pytest.raises(ValueError, match="more than k"):
+        knn_entropy(np.arange(50.0), k=50)
+
+
+def test_factor_spread_flags_a_collapsed_pool():
+    from gsd_bench.metrics import factor_spread
+
+    rng = np.random.default_rng(0)
+    wide = factor_spread(rng.uniform(-1, 1, 500), (-1.0, 1.0))
+    narrow = factor_spread(rng.normal(0.3, 0.02, 500), (-1.0, 1.0))
+    assert not wide["collapsed"] and wide["range_90_fraction"] == pytest.approx(0.9, abs=0.05)
+    assert narrow["collapsed"] and narrow["range_90"] < 0.2
+    assert narrow["knn_entropy"] < wide["knn_entropy"]
+    assert factor_spread(np.linspace(0, 1, 30), (0.0, 1.0))["knn_k"] == 29  # small pools lower K

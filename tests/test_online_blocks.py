@@ -38,6 +38,46 @@ def test_delta_scales_the_allowance_by_relevance_of_the_next_pair():
     assert delta[0] > 0 > delta[1]  # a low-relevance destination must keep the same latent
 
 
+def test_squared_form_has_the_same_feasible_set_and_a_force_that_vanishes_with_the_gap():
+    f, f_next, pair = torch.ones(3), torch.ones(3), torch.full((3,), 2.0)
+    latent = torch.tensor([1.0, 2.0, 3.0], requires_grad=True)
+    squared = relevance_delta(f, f_next, pair, latent, lambda_c=1.0, form="squared")
+    plain = relevance_delta(f, f_next, pair, latent, lambda_c=1.0, form="norm")
+    # same sign everywhere: ‖Δμ‖ ≤ λ_C d f' either way
+    assert torch.equal(torch.sign(squared.detach()), torch.sign(plain.detach()))
+    assert torch.allclose(squared.detach(), torch.tensor([4.0 - 1.0, 0.0, 4.0 - 9.0]))
+    # ∂δ/∂‖Δμ‖: constant −1 for the plain norm, −2‖Δμ‖ for the squared form (→ 0 with the gap)
+    (g_sq,) = torch.autograd.grad(squared.sum(), latent)
+    latent2 = latent.detach().clone().requires_grad_(True)
+    (g_norm,) = torch.autograd.grad(relevance_delta(f, f_next, pair, latent2, 1.0, "norm").sum(), latent2)
+    assert torch.allclose(g_norm, -torch.ones(3)) and torch.allclose(g_sq, -2 * latent.detach())
+    with pytest.raises(ValueError, match="constraint form"):
+        relevance_delta(f, f_next, pair, latent, 1.0, "cubed")
+
+
+def test_bounded_multiplier_stops_at_its_maximum():
+    lam = LagrangeMultiplier(100.0, maximum=150.0)
+    opt = torch.optim.Adam(lam.parameters(), lr=0.1)
+    values = [multiplier_step(lam, opt, torch.full((4,), -1.0)) for _ in range(50)]
+    assert max(values) == pytest.approx(150.0, rel=1e-5) and values[-1] == pytest.approx(150.0, rel=1e-5)
+
+
+def test_mean_lambda_update_lets_satisfied_pairs_outweigh_a_violated_one():
+    # one pair violated a little, three satisfied with room: min(δ, ε) averages < 0, δ averages > 0
+    delta = torch.tensor([-0.1, 1.0, 1.0, 1.0])
+    for update, grows in (("slack", True), ("mean", False)):
+        torch.manual_seed(0)
+        dec = GaussianDecoder(2, 2, (8,))
+        lam = LagrangeMultiplier(10.0)
+        lam_opt = torch.optim.Adam(lam.parameters(), lr=1e-2)
+        term = constraint_term(delta, 1e-6) if update == "slack" else delta
+        after = multiplier_step(lam, lam_opt, term)
+        assert (after > 10.0) == grows, update
+    with pytest.raises(ValueError, match="lambda_update"):
+        from gsd_bench.methods.gsd import GSDConfig
+        GSDConfig(lambda_update="sometimes")
+
+
 def test_constraint_term_caps_at_the_slack():
     assert torch.equal(constraint_term(torch.tensor([-1.0, 0.0, 5.0]), 1e-6), torch.tensor([-1.0, 0.0, 1e-6]))
 
@@ -272,6 +312,19 @@ def test_ppobc_step_with_demo_rows_in_the_same_pass_is_the_two_pass_loss():
     assert not torch.equal(pi.log_std, torch.full((2,), -0.5)), "the step changed nothing"
 
 
+def test_convex_ppobc_opens_as_pure_bc_and_hands_over_to_ppo():
+    from gsd_bench.methods.ppo import rl_weight
+
+    additive = PPOConfig(bc_weight=0.2, bc_halflife=0.1)
+    convex = PPOConfig(bc_weight=0.2, bc_halflife=0.1, bc_mixing="convex")
+    assert rl_weight(additive, 0.0) == rl_weight(additive, 0.5) == 1.0
+    assert rl_weight(convex, 0.0) == 0.0 and rl_weight(convex, 0.1) == pytest.approx(0.5)
+    assert rl_weight(convex, 1.0) == pytest.approx(1 - 0.5 ** 10)
+    assert rl_weight(PPOConfig(bc_mixing="convex"), 0.0) == 1.0  # no BC weight: plain PPO
+    with pytest.raises(ValueError, match="bc_mixing"):
+        PPOConfig(bc_mixing="sum")
+
+
 def test_ppobc_weight_halves_every_halflife():
     cfg = PPOConfig(bc_weight=0.2, bc_halflife=0.1)
     assert bc_weight(cfg, 0.0) == pytest.approx(0.2)
@@ -332,6 +385,19 @@ def test_conditioned_methods_reward_with_the_policys_own_latent():
 
 
 # --------------------------------------------------------------------------- observation norm.
+def test_authors_normaliser_adds_their_variance_floor_and_clips():
+    from gsd_bench.methods.blocks import normalise, obs_clip, observation_normaliser
+    from gsd_bench.types import Trajectory
+
+    obs = np.array([[0.0, 5.0], [2.0, 5.0], [4.0, 5.0]], dtype=np.float32)
+    demo = Trajectory(obs=np.vstack([obs, obs[-1:]]), acts=np.zeros((3, 1), np.float32))
+    shift, scale = observation_normaliser([demo], True, "authors")
+    states = demo.obs.astype(np.float64)
+    assert np.allclose(scale, np.sqrt(states.var(axis=0) + 0.1))
+    far = normalise(torch.tensor([[1e3, 5.0]]), torch.as_tensor(shift), torch.as_tensor(scale), obs_clip("authors"))
+    assert far[0, 0] == 10.0 and obs_clip("floor") is None
+
+
 def test_observation_normaliser_standardises_varying_features_and_only_centres_constant_ones():
     from gsd_bench.methods.blocks import STD_FLOOR, observation_normaliser
     from gsd_bench.types import Trajectory

@@ -41,3 +41,24 @@ def test_gsd_quick_reaches_the_goal_far_more_often_than_an_untrained_policy(tmp_
     assert trained["normalized_return"] > before["normalized_return"] + 0.3
     # and its behaviours are diverse along the factor, not one clump
     assert trained["factor_summary"]["std"] > 0.2
+
+
+LOG_Q_GAIN_FRACTION = 0.5
+"""GSD's decoder must gain at least this fraction of IG+ConDist's log-likelihood over the prior
+(both on PointMaze extrapolation at the quick tier, same seeds). The plain-norm constraint the
+benchmark first shipped reached ~0.14 of it (0.22 vs 1.61 nats, seeds 0–2), the adopted one ~0.9."""
+
+
+@pytest.mark.slow
+def test_gsd_decoder_learns_comparably_to_ig_condist(tmp_path):
+    # given GSD and IG+ConDist trained on the same split and seeds at the quick tier
+    gains = {m: [] for m in ("gsd", "ig-condist")}
+    for seed in (0, 1):
+        for method in gains:
+            record = run(JobSpec(method=method, budget="quick", seed=seed), tmp_path, progress=False)
+            gains[method].append(record["diagnostics"]["log_q_gain"])
+    # then GSD's decoder has learned z from (s, a) — its diversity reward is not a constant —
+    # by at least a fixed fraction of IG+ConDist's gain, and by a clear margin over the prior
+    gsd, condist = sum(gains["gsd"]) / 2, sum(gains["ig-condist"]) / 2
+    assert condist > 0.5, gains
+    assert gsd > LOG_Q_GAIN_FRACTION * condist, gains

@@ -296,6 +296,27 @@ def test_record_made_with_another_preset_is_stale_and_re_run(tmp_path, capsys):
     assert not sw.is_stale(oracle, {"config": {"anything": 1}})
 
 
+def test_an_option_added_after_a_record_reads_at_its_legacy_value():
+    # given a GSD record made before constraint_form existed (its config lacks the key)
+    from gsd_bench.methods.gsd import GSD
+    from gsd_bench.sweep import _planned_config
+
+    job = JobSpec(method="gsd", seed=0, budget="smoke")
+    planned = json.loads(_planned_config("gsd", "pointmaze", "extrapolation", ())[0])
+    old = {k: v for k, v in planned.items() if k != "constraint_form"}
+    # then it is stale exactly when today's value differs from the one runs used before the option
+    assert sw.is_stale(job, {"config": old}) == (planned["constraint_form"] != GSD.legacy_config["constraint_form"])
+    forced = JobSpec(method="gsd", seed=0, budget="smoke", overrides={"constraint_form": "norm"})
+    assert not sw.is_stale(forced, {"config": {**old, **{"constraint_form": "norm"}}})
+    assert not sw.is_stale(forced, {"config": {k: v for k, v in
+                                               json.loads(_planned_config("gsd", "pointmaze", "extrapolation",
+                                                                          (("constraint_form", "norm"),))[0]).items()
+                                               if k != "constraint_form"}})
+    # and a key a method does not have never enters the comparison (IG has no constraint)
+    ig = JobSpec(method="ig", seed=0, budget="smoke")
+    assert not sw.is_stale(ig, {"config": json.loads(_planned_config("ig", "pointmaze", "extrapolation", ())[0])})
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux-only")
 def test_stopping_a_sweep_stops_its_workers_before_they_write_anything(tmp_path, toys):
     import os

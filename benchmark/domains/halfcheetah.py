@@ -20,7 +20,7 @@ Simulator — gymnasium's ``HalfCheetah-v5``, batched:
   to gymnasium's; see tests/test_halfcheetah.py. A side benefit: the transition is a pure
   function of (qpos, qvel, action) — no hidden solver state.
 
-Protocol (DESIGN §3):
+Protocol (README "Domains"):
 
 - task reward per step 1[x_{t+1} − x_t > 0] (paper Eq. 5), horizon 1000, return range
   [0, 1050]; x is the torso's ``rootx`` (what gymnasium reports as ``x_position``; the paper

@@ -167,8 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in SUBCOMMAND_MODULES:
         try:
             module = importlib.import_module(name)
-        except ImportError:  # a module being developed may not exist yet
-            continue
+        except ImportError as exc:  # a broken subcommand must not just vanish from --help
+            raise RuntimeError(f"gsd-bench: the subcommand module {name} failed to import: {exc}") from exc
         module.add_parser(sub)
     return p
 

@@ -124,14 +124,29 @@ def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | Non
                     ax.plot(KS, [c[0] for c in cell], color=style[m]["color"], linestyle="--", alpha=0.7,
                             marker="x", ms=3, label=f"{m} (paper)")
             where = "test" if key == "recovery_error" else "train"
+            log = _needs_log_axis(ax)
             ax.set_title(f"{domain} / {split} — {stat} ({where} midpoints)", fontsize=9)
             ax.set_xlabel("K (behaviours searched)")
-            ax.set_ylabel("recovery error")
+            ax.set_ylabel("recovery error" + (" (log scale)" if log else ""))
             ax.set_xticks(KS)
             ax.grid(alpha=0.3)
     _figure_legend(fig, axes)
     fig.suptitle(f"Recovery error vs K — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return _save(fig, out)
+
+
+LOG_AXIS_RATIO = 20.0
+"""A panel whose largest plotted error is this many times its smallest gets a log y axis, so one
+row orders of magnitude worse than the rest (BC on DriveLaneshift) does not flatten the others."""
+
+
+def _needs_log_axis(ax) -> bool:
+    ys = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()] or [np.zeros(0)])
+    ys = ys[np.isfinite(ys) & (ys > 0)]
+    if len(ys) and ys.max() / ys.min() > LOG_AXIS_RATIO:
+        ax.set_yscale("log")
+        return True
+    return False
 
 
 def _figure_legend(fig, axes) -> None:
@@ -170,9 +185,10 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
             ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
                         label=m)
             ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        log = _needs_log_axis(ax)
         ax.set_title(f"{domain} / {split}", fontsize=9)
         ax.set_xlabel("normalised return (higher is better)")
-        ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better)")
+        ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better{', log scale' if log else ''})")
         ax.grid(alpha=0.3)
     _figure_legend(fig, axes)
     fig.suptitle(f"Recovery vs task performance — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)

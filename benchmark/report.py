@@ -30,3 +30,16 @@ def print_record(record: dict[str, Any]) -> None:
         + f" (fit {record['fit_time_s']:.1f} s, evaluate {record['eval_time_s']:.1f} s)"
     )
     console.print(f"desired test values {', '.join(f'{v:.3g}' for v in record['desired']['test'])}")
+    spread = record.get("factor_spread") or {}
+    if spread:
+        console.print(f"factor spread: std {spread['std']:.3g}, 5–95 % range {spread['range_90_fraction']:.0%} of Ω, "
+                      f"k-NN entropy {spread['knn_entropy']:.2f}"
+                      + (" — [bold red]collapsed[/]: the pool does one thing whatever its latent"
+                         if spread.get("collapsed") else ""))
+    diag = record.get("diagnostics") or {}
+    if "log_q_gain" in diag:
+        line = f"decoder: log q gain over the prior {diag['log_q_gain']:.2f} nats"
+        if "lambda_max" in diag:
+            line += (f"; λ final {diag['lambda_final']:.3g} (max {diag['lambda_max']:.3g}), "
+                     f"violated pairs {diag.get('constraint_violation', float('nan')):.0%}")
+        console.print(line)

@@ -149,7 +149,6 @@ class OnlineImitation:
     method_id: ClassVar[str] = "online"
     conditioned: ClassVar[bool] = False
     """Whether the discriminator sees z (its input is s⊕a⊕z instead of s⊕a)."""
-    latent_dim = 2
     legacy_config: ClassVar[dict[str, Any]] = {
         "bc_mixing": "additive", "bc_warmstart_latent": "demo", "obs_norm_mode": "floor", "dec_weight_decay": 0.0,
         "constraint_form": "norm", "lambda_max": None, "lambda_update": "slack",
@@ -249,6 +248,11 @@ class OnlineImitation:
 
     def set_context(self, ctx: RunContext) -> None:
         self.ctx = ctx
+
+    @property
+    def latent_dim(self) -> int:
+        """The latent's dimension, from the config (``--set latent_dim=3`` included)."""
+        return self.cfg.latent_dim
 
     def diagnostics(self) -> dict[str, float]:
         """What the record shows of training's inner state: the decoder's log q and its gain over

@@ -161,3 +161,14 @@ def test_generate_demos_out(tmp_path):
     shipped = demos.load("pointmaze")
     fresh = demos.load("pointmaze", tmp_path)
     np.testing.assert_array_equal(shipped.obs, fresh.obs)
+
+
+def test_a_subcommand_module_that_fails_to_import_is_an_error_with_its_cause(monkeypatch):
+    import sys
+
+    from gsd_bench import cli
+
+    monkeypatch.setattr(cli, "SUBCOMMAND_MODULES", (*cli.SUBCOMMAND_MODULES, "gsd_bench.no_such_module"))
+    monkeypatch.delitem(sys.modules, "gsd_bench.no_such_module", raising=False)
+    with pytest.raises(RuntimeError, match="gsd_bench.no_such_module failed to import"):
+        cli.build_parser()

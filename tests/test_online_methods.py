@@ -18,7 +18,7 @@ PRESET_DOMAINS = ["pointmaze", "halfcheetah", "drivelaneshift", "fetchpickplace"
 SPLITS = ["interpolation", "extrapolation"]
 FAST = {"bc_warmstart_steps": "50"}
 NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
-           "env_steps")
+           "factor_spread", "diagnostics", "env_steps")
 
 
 # --------------------------------------------------------------------------- configs and presets
@@ -102,14 +102,27 @@ def test_smoke_run_of_gsd_on_each_paper_domain(domain, tmp_path):
     assert json.loads((tmp_path / rec["checkpoint"] / "config.json").read_text())["method"] == "gsd"
 
 
+def test_a_three_dimensional_latent_runs_end_to_end_and_reloads(tmp_path):
+    job = JobSpec(method="ig", budget="smoke", overrides={**FAST, "latent_dim": "3"})
+    rec = run(job, tmp_path, progress=False)
+    m = make_method("ig")
+    from gsd_bench.runner import get_domain, make_task
+    m.load(tmp_path / rec["checkpoint"], make_task(get_domain("pointmaze"), "extrapolation", ()))
+    assert m.latent_dim == 3
+    assert m.behaviors_for_latents(np.zeros((4, 3))).act(np.zeros((4, 2), np.float32)).shape == (4, 2)
+    with pytest.raises(ValueError, match=r"\(n, 3\)"):
+        m.behaviors_for_latents(np.zeros((4, 2)))
+
+
 def test_latent_behaviours_keep_their_latent_and_save_load_rescores_identically(tmp_path):
     job = JobSpec(method="gsd", budget="smoke", overrides=FAST)
     rec = run(job, tmp_path, progress=False)
     again = rescore(tmp_path / rec["checkpoint"], tmp_path / "rescored")
-    for key in ("recovery_error", "normalized_return", "factor_summary"):
+    for key in ("recovery_error", "normalized_return", "factor_summary", "factor_spread", "diagnostics"):
         assert again[key] == rec[key]
+    assert set(rec["diagnostics"]) >= {"log_q_gain", "decoder_log_q", "lambda_final", "lambda_max",
+                                       "constraint_violation"}
     m = make_method("gsd")
-    assert m.latent_dim == 2
     from gsd_bench.runner import get_domain, make_task
     m.load(tmp_path / rec["checkpoint"], make_task(get_domain("pointmaze"), "extrapolation", ()))
     z = np.array([[0.0, 0.0], [2.0, -2.0], [0.0, 0.0]])

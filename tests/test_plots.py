@@ -156,3 +156,21 @@ def test_latent_plots_need_a_latent_method(toy_checkpoints, tmp_path, capsys):
     assert "latent method" in capsys.readouterr().err
     assert main(["plot", "latent", "--checkpoint", str(tmp_path), "--out", str(tmp_path)]) == 2
     assert "not a checkpoint folder" in capsys.readouterr().err
+
+
+def test_a_row_orders_of_magnitude_worse_puts_the_panel_on_a_log_axis(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from gsd_bench.plots import _needs_log_axis
+
+    fig, (flat, spread) = plt.subplots(1, 2)
+    flat.plot([10, 50], [0.5, 0.4])
+    flat.plot([10, 50], [0.3, 0.2])
+    spread.plot([10, 50], [0.5, 0.4])
+    spread.plot([10, 50], [90.0, 55.0])  # BC on DriveLaneshift
+    assert not _needs_log_axis(flat) and flat.get_yscale() == "linear"
+    assert _needs_log_axis(spread) and spread.get_yscale() == "log"
+    plt.close(fig)

@@ -60,6 +60,8 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
     optional, base = _is_optional(tp)
     if isinstance(value, str):
         text = value.strip()
+        if text.lower().lstrip("+-") == "nan":
+            raise ValueError(f"{key}: expected a finite number, got {value!r}")
         if optional and text.lower() in ("none", "null", "inf", "infinity", ""):
             return None
         if typing.get_origin(base) is tuple or base in (int, float, bool):
@@ -75,7 +77,7 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
             return None
         raise ValueError(f"{key}: None is not allowed")
     if optional and isinstance(value, float) and math.isinf(value):
-        return None
+        return None  # ±inf (and 1e400) spell "no limit" for an optional bound
     if typing.get_origin(base) is tuple:
         (item,) = {a for a in typing.get_args(base) if a is not Ellipsis}
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -96,6 +98,9 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
     if base is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{key}: expected a finite number, got {value!r}"
+                             + ("; use none for no limit" if optional else ""))
         return float(value)
     if base is str:
         return str(value)

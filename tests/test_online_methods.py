@@ -70,6 +70,20 @@ def test_set_overrides_coerces_types_and_config_reports_them():
         m.cfg.lambda_c = 2.0
 
 
+@pytest.mark.parametrize("spelling", ["NaN", "nan", "Infinity", "-Infinity", "inf", "1e400"])
+def test_non_finite_numbers_are_refused_in_every_spelling(spelling):
+    with pytest.raises(ValueError, match="lambda_c"):
+        make_method("gsd").set_overrides({"lambda_c": spelling})
+    # an optional bound reads infinity as "no limit", but NaN is never a limit
+    m = make_method("gsd")
+    if "nan" in spelling.lower():
+        with pytest.raises(ValueError, match="finite"):
+            m.set_overrides({"dec_grad_clip": spelling})
+    else:
+        m.set_overrides({"dec_grad_clip": spelling})
+        assert m.cfg.dec_grad_clip is None
+
+
 def test_unknown_or_bad_override_names_the_valid_keys():
     with pytest.raises(ValueError, match=r"unknown option.*'lambda_x'.*valid keys:.*lambda_c"):
         make_method("gsd").set_overrides({"lambda_x": "1"})

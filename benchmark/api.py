@@ -41,6 +41,11 @@ from gsd_bench.types import Trajectory
 TIERS = ("smoke", "quick", "paper")
 
 
+class ResumeError(ValueError):
+    """A method's saved training state cannot be resumed (unreadable, or written with another
+    config). A sweep then sets the checkpoint folder aside and starts the job from scratch."""
+
+
 @runtime_checkable
 class Behaviors(Protocol):
     """n behaviours acting in parallel (one latent each for latent-variable methods)."""

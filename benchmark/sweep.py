@@ -311,6 +311,7 @@ def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int,
     This is what a local worker process or a Ray task runs. It takes the job's lock, re-checks that
     the job is still unfinished, marks the attempt as running and calls ``runner.run``.
     """
+    from gsd_bench.api import ResumeError
     from gsd_bench.io import atomic_write_json
     from gsd_bench.runner import JobSpec
     from gsd_bench.runner import run as run_job
@@ -328,7 +329,13 @@ def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int,
             "pid": os.getpid(), "host": socket.gethostname(), "started_at": _now(),
         })
         try:
-            record = run_job(job, out_dir, resume=resume, progress=False, command=evaluate_command(job))
+            try:
+                record = run_job(job, out_dir, resume=resume, progress=False, command=evaluate_command(job))
+            except ResumeError as exc:  # keep the state that cannot be resumed, start over once
+                aside = _set_aside(job.checkpoint_dir(out_dir))
+                print(f"note: {_label(job)}: {exc}; moved the checkpoint to {_show(aside)} and starting from scratch",
+                      file=sys.stderr)
+                record = run_job(job, out_dir, resume=False, progress=False, command=evaluate_command(job))
         except BaseException as exc:  # a job's fault, even SystemExit from its code, is reported
             if isinstance(exc, KeyboardInterrupt):
                 raise
@@ -339,6 +346,16 @@ def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int,
     if return_record:
         result["record"] = record
     return result
+
+
+def _set_aside(folder: Path) -> Path:
+    """Rename ``folder`` to ``<folder>.rejected-<UTC time>[-n]`` (nothing is deleted)."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    target, n = folder.with_name(f"{folder.name}.rejected-{stamp}"), 1
+    while target.exists():
+        target, n = folder.with_name(f"{folder.name}.rejected-{stamp}-{n}"), n + 1
+    folder.rename(target)
+    return target
 
 
 # ------------------------------------------------------------------------------------ backends

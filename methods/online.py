@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gsd_bench.api import Behaviors, Budget, RunContext, Task
+from gsd_bench.api import Behaviors, Budget, ResumeError, RunContext, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods import configs
 from gsd_bench.methods.blocks import (OBS_NORM_MODES, adam, demo_tensors, mlp, normalise, obs_clip,
@@ -435,10 +435,15 @@ class OnlineImitation:
         """Load the latest training state; returns the iteration to continue from (None: none)."""
         if self.ctx.checkpoint_dir is None or not self._state_path().exists():
             return None
-        state = torch.load(self._state_path(), weights_only=True)
-        if state["config"] != json.dumps(self.config(), sort_keys=True):
-            raise ValueError(f"{self._state_path()} was written with a different config; "
-                             "remove it or run with the same options")
+        try:
+            state = torch.load(self._state_path(), weights_only=True)
+            saved_config = state["config"]
+        except Exception as exc:  # truncated, not a torch file, or not ours
+            raise ResumeError(f"{self._state_path()} cannot be resumed: it is not a readable training state "
+                              f"({type(exc).__name__}: {exc}); remove it to start from scratch") from exc
+        if saved_config != json.dumps(self.config(), sort_keys=True):
+            raise ResumeError(f"{self._state_path()} was written with a different config; "
+                              "remove it or run with the same options")
         for k, net in self.nets.items():
             net.load_state_dict(state["nets"][k])
         for k, opt in self.opts.items():

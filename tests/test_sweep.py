@@ -347,3 +347,29 @@ def test_stopping_a_sweep_stops_its_workers_before_they_write_anything(tmp_path,
         os.kill(worker, signal.SIGKILL)
         pytest.fail("the worker outlived its sweep")
     assert not job.record_path(tmp_path).exists()
+
+
+@pytest.mark.parametrize("damage", ["another config", "garbage"])
+def test_a_state_that_cannot_be_resumed_is_set_aside_and_the_job_restarts(tmp_path, damage, capsys):
+    # given an interrupted gsd job whose training state is unusable for today's job
+    job = JobSpec(method="gsd", seed=0, budget="smoke", overrides={"bc_warmstart_steps": "20"})
+    assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.DONE
+    straight = json.loads(job.record_path(tmp_path).read_text())
+    job.record_path(tmp_path).unlink()
+    state = job.checkpoint_dir(tmp_path) / "train_state.pt"
+    if damage == "garbage":
+        state.write_bytes(b"not a torch file")
+    else:
+        other = JobSpec(method="gsd", seed=0, budget="smoke", overrides={"bc_warmstart_steps": "20", "lambda_c": "3"})
+        sw.execute(dict(other.__dict__), str(tmp_path / "other"), resume=False, attempt=1)
+        state.write_bytes((other.checkpoint_dir(tmp_path / "other") / "train_state.pt").read_bytes())
+    bad = state.read_bytes()
+    # when the sweep resumes it
+    result = sw.execute(dict(job.__dict__), str(tmp_path), resume=True, attempt=1)
+    # then the attempt says why, keeps the bad state aside, and ends with an uninterrupted run's numbers
+    assert result["status"] == sw.DONE
+    assert "starting from scratch" in capsys.readouterr().err
+    aside = list(tmp_path.glob("pointmaze/extrapolation/gsd/seed0.ckpt.rejected-*"))
+    assert len(aside) == 1 and (aside[0] / "train_state.pt").read_bytes() == bad
+    again = json.loads(job.record_path(tmp_path).read_text())
+    assert again["recovery_error"] == straight["recovery_error"] and again["diagnostics"] == straight["diagnostics"]

@@ -181,7 +181,9 @@ def load(domain_id: str, demos_dir: Path | None = None) -> DemoSet:
 
 
 def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
-    """Regenerate into a temp folder and compare bytes with what is shipped.
+    """Regenerate into a temp folder and compare bytes with what is shipped: the manifest's hash
+    *and* the shipped file itself (a missing, truncated or garbage file is a problem even when
+    regeneration matches the manifest).
 
     Returns a list of problems (empty when every file is bit-identical).
     """
@@ -204,5 +206,12 @@ def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
             fresh.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(fresh, npz_bytes(generate(get_domain(d), seed)))
             if sha256_file(fresh) != shipped["files"][rel]["sha256"]:
+                problems.append(f"{d}: regenerated {rel} differs from the manifest's checksum")
+            try:
+                verify_file(demos_dir, rel, d)
+            except DemoFileError as exc:
+                problems.append(f"{d}: {exc}")
+                continue
+            if (demos_dir / rel).read_bytes() != fresh.read_bytes():
                 problems.append(f"{d}: regenerated {rel} differs from the shipped file")
     return problems

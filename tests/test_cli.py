@@ -172,3 +172,23 @@ def test_a_subcommand_module_that_fails_to_import_is_an_error_with_its_cause(mon
     monkeypatch.delitem(sys.modules, "gsd_bench.no_such_module", raising=False)
     with pytest.raises(RuntimeError, match="gsd_bench.no_such_module failed to import"):
         cli.build_parser()
+
+
+@pytest.mark.parametrize("damage", ["missing", "truncated", "garbage"])
+def test_generate_demos_check_reads_the_shipped_file(tmp_path, damage, capsys):
+    from gsd_bench import demos
+
+    shipped = demos.default_demos_dir()
+    copy = tmp_path / "demos"
+    shutil.copytree(shipped, copy)
+    target = copy / "pointmaze" / "demos.npz"
+    if damage == "missing":
+        target.unlink()
+    elif damage == "truncated":
+        target.write_bytes(target.read_bytes()[:100])
+    else:
+        target.write_bytes(b"\0" * target.stat().st_size)  # same size, wrong bytes
+    code = main(["generate-demos", "--domain", "pointmaze", "--check", "--out", str(copy)])
+    err = capsys.readouterr().err
+    assert code == 1 and "MISMATCH" in err and str(target) in err
+    assert {"missing": "missing", "truncated": "truncated", "garbage": "checksum"}[damage] in err

@@ -106,7 +106,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     command = ["gsd-bench", *sys.argv[1:]]
     if args.checkpoint:
-        record = rescore(Path(args.checkpoint), Path(args.out), command=command)
+        record = rescore(Path(args.checkpoint), Path(args.out), command=command, method=args.method)
     else:
         job = JobSpec(method=args.method, domain=args.domain, split=args.split, seed=args.seed,
                       budget=args.budget, overrides=parse_overrides(args.set))

@@ -217,16 +217,29 @@ def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> Loade
     return LoadedModel(method=method, job=job, spec=spec, task=task)
 
 
+def rescore_path(job: JobSpec, out: Path) -> Path:
+    """Where a re-score of ``job``'s checkpoint goes: beside the training record, never over it
+    (``seed<N>.rescore.json`` is not read as a run record by leaderboards or sweeps)."""
+    return job.run_dir(out) / f"seed{job.seed}.rescore.json"
+
+
 def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
-            command: list[str] | None = None) -> dict[str, Any]:
-    """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining."""
+            command: list[str] | None = None, method: str | None = None) -> dict[str, Any]:
+    """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining; the
+    record goes to ``rescore_path`` so the training record's provenance is never overwritten.
+    ``method``, when given, must be the checkpoint's."""
     model = load_checkpoint(checkpoint, demos_dir=demos_dir)
+    if method is not None and method != model.job.method:
+        raise ConfigError(f"--method {method!r} conflicts with the checkpoint {checkpoint}, which is "
+                          f"{model.job.method!r}'s; drop --method when re-scoring")
     check_writable(model.job.run_dir(out))
     budget = get_budget(model.spec, model.job.budget)
-    return _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command)
+    return _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command,
+                            path=rescore_path(model.job, out), rescore_of=str(checkpoint))
 
 
-def _score_and_write(job, spec, budget, method, out, fit_time, saved, command) -> dict[str, Any]:
+def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
+                     rescore_of: str | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
     result = evaluate_pool(spec, job.split, behaviors, budget.pool_size, seed=job.seed, who=f"method {job.method!r}")
@@ -256,5 +269,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command) -
         "host": {"platform": platform.platform(), "cpus": os.cpu_count()},
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    atomic_write_json(job.record_path(out), record)
+    if rescore_of is not None:
+        record["rescore_of"] = rescore_of
+    atomic_write_json(path or job.record_path(out), record)
     return record

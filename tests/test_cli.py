@@ -35,7 +35,16 @@ def test_evaluate_bc_writes_a_complete_record(tmp_path, capsys):
     ckpt = tmp_path / "pointmaze/extrapolation/bc/seed0.ckpt"
     out2 = tmp_path / "rescored"
     assert main(["evaluate", "--checkpoint", str(ckpt), "--out", str(out2)]) == 0
-    assert _record(out2, "bc")["recovery_error"] == rec["recovery_error"]
+    again = json.loads((out2 / "pointmaze/extrapolation/bc/seed0.rescore.json").read_text())
+    assert again["recovery_error"] == rec["recovery_error"] and again["rescore_of"] == str(ckpt)
+    # Re-scoring into the folder it came from keeps the training record (and its provenance) as it was.
+    before = (tmp_path / "pointmaze/extrapolation/bc/seed0.json").read_bytes()
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "pointmaze/extrapolation/bc/seed0.json").read_bytes() == before
+    assert (tmp_path / "pointmaze/extrapolation/bc/seed0.rescore.json").exists()
+    # and a --method that is not the checkpoint's is refused
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--method", "gsd", "--out", str(out2)]) == 2
+    assert "conflicts with the checkpoint" in capsys.readouterr().err
 
 
 def test_bc_same_seed_same_numbers(tmp_path):

@@ -132,6 +132,7 @@ def test_latent_behaviours_keep_their_latent_and_save_load_rescores_identically(
     job = JobSpec(method="gsd", budget="smoke", overrides=FAST)
     rec = run(job, tmp_path, progress=False)
     again = rescore(tmp_path / rec["checkpoint"], tmp_path / "rescored")
+    assert (tmp_path / "rescored/pointmaze/extrapolation/gsd/seed0.rescore.json").exists()
     for key in ("recovery_error", "normalized_return", "factor_summary", "factor_spread", "diagnostics"):
         assert again[key] == rec[key]
     assert set(rec["diagnostics"]) >= {"log_q_gain", "decoder_log_q", "lambda_final", "lambda_max",

@@ -369,13 +369,15 @@ def interval_table(table: Table) -> str:
     return "\n".join(lines)
 
 
-def improvement_matrix(table: Table, k: int = 10) -> str | None:
+def improvement_matrix(table: Table, k: int = 10, selection: str | None = None) -> str | None:
     """P(row's method has a lower test-average error at K than the column's), over seed pairs,
-    with its 95 % bootstrap interval; *better*/*worse* when the interval excludes 0.5."""
+    with its 95 % bootstrap interval; *better*/*worse* when the interval excludes 0.5. Rows are
+    compared only with rows chosen the same way (``selection``: None = the presets, else a rule)."""
     from gsd_bench.statistics import improvement_ci, verdict
 
     col_id = f"test_average_k{k}"
-    rows = [r for r in table.rows if r.method not in REFERENCE_ROWS and len(_values(r, col_id, table.columns)) >= 2]
+    rows = [r for r in table.rows if r.method not in REFERENCE_ROWS and r.selection == selection
+            and len(_values(r, col_id, table.columns)) >= 2]
     if len(rows) < 2:
         return None
     lines = ["| P(row < column) | " + " | ".join(f"`{r.label}`" for r in rows) + " |",
@@ -578,12 +580,17 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             "observed values, so read them as a lower bound on the uncertainty).", "",
             interval_table(table), "",
         ]
-        matrix = improvement_matrix(table)
-        if matrix is not None:
+        matrices = [(sel, improvement_matrix(table, selection=sel))
+                    for sel in [None, *sorted({r.selection for r in table.rows if r.selection})]]
+        matrices = [(sel, m) for sel, m in matrices if m is not None]
+        if matrices:
             parts += ["Probability of improvement at K = 10 (rliable): the chance that a random seed of the row's "
                       "method has a lower test-average error than a random seed of the column's, with its "
                       "95 % bootstrap interval; **better**/**worse** when the interval excludes 0.5, "
-                      "*n.s.* otherwise.", "", matrix, ""]
+                      "*n.s.* otherwise. Rows are compared with rows chosen the same way.", ""]
+            for sel, matrix in matrices:
+                parts += [f"*{'presets (untuned)' if sel is None else f'configs selected by rule `{sel}`'}*", "",
+                          matrix, ""]
         grid = tuning_table(selections or [], domain, split, table.budget)
         if grid is not None:
             from gsd_bench.tune import RULE_DOCS

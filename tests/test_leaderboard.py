@@ -205,3 +205,28 @@ def test_a_tier_swept_into_a_sub_folder_is_reproduced_into_that_folder(results, 
     assert f"--seeds 0-1 --budget paper --out {results}/paper\n" in paper_part
     assert f"in `{results}/paper/halfcheetah/interpolation/`" in paper_part
     assert f"--budget quick --out {results}\n" in quick_part
+
+
+def test_diagnostics_collapse_counts_intervals_and_improvement_matrix(tmp_path):
+    # given three gsd seeds that learned and three ig seeds, two of them collapsed
+    out = tmp_path / "records"
+    for seed in range(3):
+        g = make_record("gsd", seed, 0.05 + 0.01 * seed)
+        g["diagnostics"] = {"log_q_gain": 1.5, "lambda_final": 100.0, "lambda_max": 110.0, "constraint_violation": 0.6}
+        g["factor_spread"] = {"std": 1.0, "range_90_fraction": 0.7, "knn_entropy": -3.0, "collapsed": False}
+        write(out, g)
+        i = make_record("ig", seed, 0.3 + 0.01 * seed)
+        i["diagnostics"] = {"log_q_gain": 0.01}
+        i["factor_spread"] = {"std": 0.01, "range_90_fraction": 0.02, "knn_entropy": -9.0, "collapsed": seed < 2}
+        write(out, i)
+    lb.write_leaderboards(out, tmp_path / "lb", figures=False)
+    md = (tmp_path / "lb" / "halfcheetah-interpolation.md").read_text()
+    # then the main table counts collapsed seeds, the diagnostics table shows the dead decoder
+    ig_rows = [line for line in md.splitlines() if line.startswith("| `ig` |")]
+    assert any("2/3" in r for r in ig_rows) and "### Diagnostics" in md
+    assert any("0.010" in r for r in ig_rows)
+    # and the intervals and the probability of improvement say gsd < ig over every seed pair
+    assert "### Intervals and orderings" in md
+    assert "| `gsd` | " in md and "**1.00 [1.00, 1.00] better**" in md and "**0.00 [0.00, 0.00] worse**" in md
+    csv_text = (tmp_path / "lb" / "halfcheetah-interpolation.csv").read_text()
+    assert "test_average_k10_ci95_low" in csv_text.splitlines()[0] and "collapsed" in csv_text.splitlines()[0]

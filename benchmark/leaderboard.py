@@ -468,14 +468,15 @@ def _tuning_root(row: Row, records_dir: str) -> str:
 
 
 def apply_selections(records: list[dict[str, Any]], results: Path,
-                     *, warn: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], list[dict]]:
+                     *, warn: Callable[[str], None] | None = None
+                     ) -> tuple[list[dict[str, Any]], list[dict], list[dict[str, Any]]]:
     """Records under a ``gsd-bench tune`` folder (one with ``selection.json``) enter the tables only
-    as the points their rules selected, one copy per rule (tagged ``_selection``); the others are
-    the grid. Returns (records for the tables, the selection entries with their folder)."""
+    as the points their rules selected, one copy per rule (tagged ``_selection``); all of them are
+    the grid. Returns (records for the tables, the selection entries, the grid's records)."""
     from gsd_bench.tune import SELECTION_FILE, TuneError, load_selection
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
-    roots, entries = [], []
+    roots, entries, grid = [], [], []
     for path in sorted(Path(results).rglob(SELECTION_FILE)):
         try:
             found = load_selection(path)
@@ -491,33 +492,37 @@ def apply_selections(records: list[dict[str, Any]], results: Path,
         if root is None:
             out.append(rec)
             continue
+        grid.append(rec)
         for e in entries:
             if (Path(e["_root"]).resolve() == root and (e["method"], e["domain"], e["split"], e["budget"])
                     == (rec["method"], rec["domain"], rec["split"], rec["budget"])
                     and e["overrides"] == (rec.get("overrides") or {})):
                 out.append(dict(rec, _selection=e["rule"]))
-    return out, entries
+    return out, entries, grid
 
 
-def tuning_table(entries: list[dict], domain: str, split: str, budget: str) -> str | None:
-    """The whole tuning grid of one table: every point's mean errors and return over seeds,
-    and which rule selected it."""
+def tuning_table(entries: list[dict], grid: list[dict[str, Any]], domain: str, split: str,
+                 budget: str) -> str | None:
+    """The whole tuning grid of one table, from its records: every point's mean errors, return
+    and diagnostics over seeds, and which rule selected it."""
+    from gsd_bench.tune import score_points
+
     mine = [e for e in entries if (e["domain"], e["split"], e["budget"]) == (domain, split, budget)]
     if not mine:
         return None
     chosen: dict[tuple[str, str], list[str]] = defaultdict(list)
-    grids: dict[str, list[dict]] = {}
     for e in mine:
         chosen[(e["method"], json.dumps(e["overrides"], sort_keys=True))].append(e["rule"])
-        grids[e["method"]] = e.get("grid", [])
-    lines = ["| method | point | seeds | train avg K=10 | test avg K=10 | return | selected by |",
-             "|---|---|---:|---:|---:|---:|---|"]
-    for method, grid in sorted(grids.items()):
-        for p in grid:
-            opts = ", ".join(f"{k}={v}" for k, v in sorted(p["overrides"].items())) or "preset"
-            rules = ", ".join(chosen.get((method, json.dumps(p["overrides"], sort_keys=True)), [])) or ""
-            lines.append(f"| `{method}` | {opts} | {len(p['seeds'])} | {fmt(p['train_k10'])} | {fmt(p['test_k10'])} "
-                         f"| {fmt(p['normalized_return'])} | {rules} |")
+    scores = score_points(r for r in grid if (r["domain"], r["split"], r["budget"]) == (domain, split, budget))
+    lines = ["| method | point | seeds | train avg K=10 | test avg K=10 | return | log-q gain | λ max | violated pairs "
+             "| collapsed | selected by |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for (method, *_), points in sorted(scores.items()):
+        for p in points:
+            opts = ", ".join(f"{k}={v}" for k, v in sorted(p.overrides.items())) or "preset"
+            rules = ", ".join(chosen.get((method, json.dumps(p.overrides, sort_keys=True)), [])) or ""
+            lines.append(f"| `{method}` | {opts} | {len(p.seeds)} | {fmt(p.train_k10)} | {fmt(p.test_k10)} "
+                         f"| {fmt(p.normalized_return)} | {fmt(p.log_q_gain)} | {fmt(p.lambda_max)} "
+                         f"| {fmt(p.constraint_violation)} | {p.collapsed}/{len(p.seeds)} | {rules} |")
     return "\n".join(lines)
 
 
@@ -529,7 +534,8 @@ def _pool(records: list[dict[str, Any]]) -> str:
 
 
 def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, records_dir: str,
-                    out_dir: str, selections: list[dict] | None = None) -> str:
+                    out_dir: str, selections: list[dict] | None = None,
+                    grid_records: list[dict[str, Any]] | None = None) -> str:
     from gsd_bench.sweep import format_seeds
 
     first = tables[0].records[0]
@@ -591,7 +597,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             for sel, matrix in matrices:
                 parts += [f"*{'presets (untuned)' if sel is None else f'configs selected by rule `{sel}`'}*", "",
                           matrix, ""]
-        grid = tuning_table(selections or [], domain, split, table.budget)
+        grid = tuning_table(selections or [], grid_records or [], domain, split, table.budget)
         if grid is not None:
             from gsd_bench.tune import RULE_DOCS
 
@@ -733,7 +739,7 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
     records = load_records(results)
     if not include_stale:
         records = drop_stale(records)
-    records, selections = apply_selections(records, results)
+    records, selections, grid_records = apply_selections(records, results)
     if not records:
         raise FileNotFoundError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")
     paper = load_paper(paper_csv)
@@ -744,7 +750,7 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
     written, files = [], []
     for (domain, split), cell_tables in sorted(by_cell.items()):
         stem = f"{domain}-{split}"
-        md = render_markdown(domain, split, cell_tables, paper, records_label, out_label, selections)
+        md = render_markdown(domain, split, cell_tables, paper, records_label, out_label, selections, grid_records)
         for path, text in ((out / f"{stem}.md", md), (out / f"{stem}.csv", render_csv(cell_tables))):
             atomic_write_bytes(path, text.encode())
             written.append(path)

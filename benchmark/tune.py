@@ -90,6 +90,10 @@ class PointScore:
     test_k10: float
     train_k10: float
     normalized_return: float
+    log_q_gain: float | None = None
+    lambda_max: float | None = None
+    constraint_violation: float | None = None
+    collapsed: int = 0
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self) | {"seeds": list(self.seeds)}
@@ -106,9 +110,17 @@ def score_points(records: Iterable[dict[str, Any]]) -> dict[tuple[str, str, str,
         out[key] = [PointScore(overrides=json.loads(sig), seeds=tuple(sorted(int(r["seed"]) for r in recs)),
                                test_k10=_mean(r["recovery_error"]["average"]["10"] for r in recs),
                                train_k10=_mean(r["train_recovery_error"]["average"]["10"] for r in recs),
-                               normalized_return=_mean(r["normalized_return"] for r in recs))
+                               normalized_return=_mean(r["normalized_return"] for r in recs),
+                               **{k: _mean_or_none((r.get("diagnostics") or {}).get(k) for r in recs)
+                                  for k in ("log_q_gain", "lambda_max", "constraint_violation")},
+                               collapsed=sum(bool((r.get("factor_spread") or {}).get("collapsed")) for r in recs))
                     for sig, recs in sorted(points.items())]
     return out
+
+
+def _mean_or_none(values: Iterable[float | None]) -> float | None:
+    v = [float(x) for x in values if x is not None]
+    return sum(v) / len(v) if v else None
 
 
 def _mean(values: Iterable[float]) -> float:

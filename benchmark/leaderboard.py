@@ -61,11 +61,42 @@ def load_records(results: Path, *, warn: Callable[[str], None] | None = None) ->
         if rec.get("schema_version", 1) != 1:
             warn(f"skipping {path}: record schema_version {rec.get('schema_version')} is not 1")
             continue
+        problem = record_problem(rec)
+        if problem:
+            warn(f"skipping {path}: not a valid run record ({problem}); re-run its job to rewrite it")
+            continue
         rec = dict(rec, _path=str(path))
         key = rec.get("job_key") or str(path)
         if key not in by_key or rec.get("finished_at", "") > by_key[key].get("finished_at", ""):
             by_key[key] = rec
     return list(by_key.values())
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def record_problem(rec: dict[str, Any]) -> str | None:
+    """What is wrong with a record's content (types, finiteness, every K present), or None."""
+    for key in ("method", "domain", "split", "budget"):
+        if not isinstance(rec.get(key), str) or not rec[key]:
+            return f"{key} is not a non-empty string"
+    if not isinstance(rec.get("seed"), int) or isinstance(rec.get("seed"), bool) or rec["seed"] < 0:
+        return "seed is not a non-negative integer"
+    for key in ("recovery_error", "train_recovery_error"):
+        table = rec.get(key)
+        if key == "train_recovery_error" and table is None:
+            continue
+        for stat in ("average", "worst"):
+            cells = table.get(stat) if isinstance(table, dict) else None
+            if not isinstance(cells, dict) or not all(_finite(cells.get(str(k))) for k in KS):
+                return f"{key}.{stat} does not hold a finite number for every K in {', '.join(map(str, KS))}"
+    if not _finite(rec.get("normalized_return")):
+        return "normalized_return is not a finite number"
+    for key in ("extra_metrics", "diagnostics", "factor_spread", "overrides"):
+        if rec.get(key) is not None and not isinstance(rec[key], dict):
+            return f"{key} is not an object"
+    return None
 
 
 def drop_stale(records: list[dict[str, Any]], *, warn: Callable[[str], None] | None = None) -> list[dict[str, Any]]:

@@ -230,3 +230,24 @@ def test_diagnostics_collapse_counts_intervals_and_improvement_matrix(tmp_path):
     assert "| `gsd` | " in md and "**1.00 [1.00, 1.00] better**" in md and "**0.00 [0.00, 0.00] worse**" in md
     csv_text = (tmp_path / "lb" / "halfcheetah-interpolation.csv").read_text()
     assert "test_average_k10_ci95_low" in csv_text.splitlines()[0] and "collapsed" in csv_text.splitlines()[0]
+
+
+@pytest.mark.parametrize("damage", [
+    {"recovery_error": None}, {"recovery_error": {"average": {"10": 0.1}, "worst": {}}},
+    {"normalized_return": "high"}, {"normalized_return": None}, {"seed": "0"}, {"seed": -1},
+    {"method": 3}, {"diagnostics": [1, 2]}, {"recovery_error": {"average": {str(k): float("nan") for k in KS},
+                                                               "worst": {str(k): 1.0 for k in KS}}},
+])
+def test_a_record_with_bad_content_is_listed_and_skipped_not_a_crash(tmp_path, damage, capsys):
+    out = tmp_path / "records"
+    write(out, make_record("gsd", 0, 0.1))
+    bad = make_record("ig", 0, 0.2) | damage
+    path = out / "halfcheetah/interpolation/ig/seed0.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(bad))  # what a hand edit or another tool could leave behind
+    lb.write_leaderboards(out, tmp_path / "lb", figures=False)
+    err = capsys.readouterr().err
+    assert f"skipping {path}: not a valid run record" in err
+    md = (tmp_path / "lb" / "halfcheetah-interpolation.md").read_text()
+    rows = md.splitlines()
+    assert any(r.startswith("| `gsd` |") for r in rows) and not any(r.startswith("| `ig` |") for r in rows)

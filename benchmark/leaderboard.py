@@ -119,7 +119,7 @@ def drop_stale(records: list[dict[str, Any]], *, warn: Callable[[str], None] | N
             warn(f"leaving out {rec['_path']}: made with another config than {job.method}'s current preset "
                  f"for {job.domain}/{job.split} (refresh it: gsd-bench sweep --methods {job.method} "
                  f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "
-                 f"--out <results>)")
+                 f"--out {Path(rec['_path']).parents[3].as_posix()})")
         else:
             kept.append(rec)
     return kept

@@ -102,3 +102,26 @@ def test_pointmaze_factor_of_a_trajectory_that_never_crosses():
     obs[0, :, 1] = [0.0, 0.2, 0.4, 0.6]
     ro = Rollout(obs=obs, acts=np.zeros((1, 3, 2), np.float32), rewards=np.zeros((1, 3)))
     assert measure_factor(ro)[0] == pytest.approx(0.6)  # closest to x = 0
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_the_env_seed_matters_exactly_where_the_domain_is_stochastic(domain):
+    # given the same (zero) actions, the environment seed alone decides the episode:
+    # a stochastic domain (E > 1 evaluation episodes) must differ between seeds, a deterministic
+    # one must not (else its E = 1 would be wrong)
+    spec = get_domain(domain)
+
+    class Still:
+        def reset(self):
+            pass
+
+        def act(self, obs):
+            return np.zeros((len(obs), spec.act_dim))
+
+    def obs(seed):
+        env = spec.make_env(3, seed)
+        return collect(env, Still(), horizon=spec.horizon, act_dim=spec.act_dim, action_low=spec.action_low,
+                       action_high=spec.action_high, seed=seed).obs
+
+    same = np.array_equal(obs(7), obs(8))
+    assert same == (spec.episodes_per_behavior == 1), (domain, spec.episodes_per_behavior)

@@ -17,6 +17,7 @@ from gsd_bench.domains import domain_ids
 from gsd_bench.splits import SPLITS
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
 SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots")
@@ -183,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     except _input_errors() as exc:
         print(f"gsd-bench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # one line, not a traceback; records are written atomically, so none is half-written
+        print("gsd-bench: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

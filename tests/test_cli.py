@@ -201,3 +201,23 @@ def test_generate_demos_check_reads_the_shipped_file(tmp_path, damage, capsys):
     err = capsys.readouterr().err
     assert code == 1 and "MISMATCH" in err and str(target) in err
     assert {"missing": "missing", "truncated": "truncated", "garbage": "checksum"}[damage] in err
+
+
+def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
+    from gsd_bench import cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), interrupted))
+    assert cli.main(["list"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "gsd-bench: interrupted"
+
+
+def _with_func(parser, func):
+    for action in parser._subparsers._group_actions:
+        for sub in action.choices.values():
+            sub.set_defaults(func=func)
+    return parser

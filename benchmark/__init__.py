@@ -4,4 +4,38 @@ The ``benchmark/`` folder of the repository is the import package ``gsd_bench`` 
 is ``gsd_bench.methods`` (setuptools ``package-dir``), so that no generic top-level name is taken.
 """
 
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
 __version__ = "0.1.0"
+__all__ = ["evaluate", "load_records"]
+
+
+def evaluate(method: Any, *, domain: str = "pointmaze", split: str = "extrapolation", seed: int = 0,
+             budget: str = "quick", out: str | Path = "results", overrides: dict[str, str] | None = None,
+             progress: bool = False) -> dict[str, Any]:
+    """Train (if the method learns) and score one method under the protocol — what
+    ``gsd-bench evaluate`` does — and return its run record (also written under ``out``).
+
+    ``method`` is a registered name (``"gsd"``, ``"pkg.module:Class"``) or a method *instance*
+    (its record is filed under ``<module>:<class>``); ``overrides`` are ``--set`` options.
+    """
+    from gsd_bench.runner import JobSpec, apply_overrides, run
+
+    instance = None if isinstance(method, str) else method
+    name = method if instance is None else f"{type(instance).__module__}:{type(instance).__qualname__}"
+    job = JobSpec(method=name, domain=domain, split=split, seed=seed, budget=budget,
+                  overrides={k: str(v) for k, v in (overrides or {}).items()})
+    if instance is not None:
+        apply_overrides(instance, name, job.overrides)
+        job = JobSpec(method=name, domain=domain, split=split, seed=seed, budget=budget)
+    return run(job, Path(out), progress=progress, method=instance, command=["gsd_bench.evaluate", repr(name)])
+
+
+def load_records(folder: str | Path) -> list[dict[str, Any]]:
+    """Every valid run record under ``folder`` (what ``gsd-bench leaderboard`` reads)."""
+    from gsd_bench.leaderboard import load_records as _load
+
+    return _load(Path(folder))

@@ -216,7 +216,7 @@ def latent_grid(model: LoadedModel, *, extent: float = 3.0, resolution: int = 51
     """Factor and normalised return of the behaviour at each latent of a resolution² grid over
     [−extent, extent]² (latent dims beyond the first two held at 0). Returns (axis, factor, return),
     the maps with shape (resolution, resolution) indexed [z1, z0]."""
-    from gsd_bench.evaluate import rollout_pool
+    from gsd_bench.evaluator import rollout_pool
 
     dim = _latent_dim(model)
     axis = np.linspace(-extent, extent, resolution)

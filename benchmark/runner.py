@@ -25,7 +25,7 @@ from gsd_bench import demos as demos_mod
 from gsd_bench.api import TIERS, Budget, RunContext, Task, method_config, method_diagnostics
 from gsd_bench.domains import get_domain
 from gsd_bench.domains.base import DomainSpec
-from gsd_bench.evaluate import evaluate_pool
+from gsd_bench.evaluator import evaluate_pool
 from gsd_bench.io import atomic_write_json
 from gsd_bench.plugins import make_method
 from gsd_bench.splits import check_split
@@ -157,13 +157,15 @@ def run(
     progress: bool = True,
     demos_dir: Path | None = None,
     command: list[str] | None = None,
+    method: Any = None,
 ) -> dict[str, Any]:
-    """Train (if the method learns), evaluate, write and return the run record."""
+    """Train (if the method learns), evaluate, write and return the run record. ``method``: an
+    instance to use instead of building ``job.method`` from the registry (the Python API)."""
     spec, budget = validate(job)
     demo_set = demos_mod.load(job.domain, demos_dir)
     train_demos, val_demos = demo_set.split(job.split)
     check_writable(job.run_dir(out))
-    method = make_method(job.method)
+    method = make_method(job.method) if method is None else method
     apply_overrides(method, job.method, job.overrides)
     task = make_task(spec, job.split, val_demos)
     ckpt = job.checkpoint_dir(out)

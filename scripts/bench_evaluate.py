@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from gsd_bench.domains import get_domain
-from gsd_bench.evaluate import evaluate_pool
+from gsd_bench.evaluator import evaluate_pool
 from gsd_bench.runner import JobSpec, run
 from gsd_bench.splits import intervals, uniform_over
 

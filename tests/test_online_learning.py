@@ -9,7 +9,7 @@ import pytest
 from gsd_bench import demos
 from gsd_bench.api import Budget
 from gsd_bench.domains import get_domain
-from gsd_bench.evaluate import evaluate_pool
+from gsd_bench.evaluator import evaluate_pool
 from gsd_bench.methods.gsd import GSD
 from gsd_bench.runner import JobSpec, make_task, run
 

@@ -359,6 +359,8 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
         cells = []
         for c in columns:
             text = fmt_cell(c, row.stats.get(c.id))
+            if c.kind == "flag" and c.id in row.stats and row.stats[c.id][2] < len(row.seeds):
+                text += f" (+{len(row.seeds) - row.stats[c.id][2]} n/a)"  # records from before the flag existed
             if (best[c.id] is not None and row.method not in REFERENCE_ROWS and c.id in row.stats
                     and row.stats[c.id][0] == best[c.id]):
                 text = f"**{text}**"
@@ -610,7 +612,8 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             "learned nothing and the diversity reward is a constant. *λ*, *violated pairs*: GSD's "
             "multiplier and the fraction of transition pairs violating Eq. 2. *ω̂ …*: spread of the "
             "pool's measured factors (std; 5–95 % range as a fraction of |Ω|; k-NN entropy, K = 50, "
-            "paper App. E.2). *collapsed*: seeds whose 5–95 % range is below 10 % of |Ω|.", "",
+            "paper App. E.2). *collapsed*: seeds whose 5–95 % range is below 10 % of |Ω| (*n/a*: records "
+            "made before these columns existed; – likewise).", "",
             markdown_table(table, table.diagnostic_columns, with_paper=False), "",
             "### Intervals and orderings", "",
             "95 % percentile-bootstrap intervals over seeds (with 5 seeds they cannot reach beyond the "

@@ -361,6 +361,8 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
             text = fmt_cell(c, row.stats.get(c.id))
             if c.kind == "flag" and c.id in row.stats and row.stats[c.id][2] < len(row.seeds):
                 text += f" (+{len(row.seeds) - row.stats[c.id][2]} n/a)"  # records from before the flag existed
+            elif c.kind == "plain" and c.id in row.stats and row.stats[c.id][2] < len(row.seeds):
+                text += f" (n={row.stats[c.id][2]})"
             if (best[c.id] is not None and row.method not in REFERENCE_ROWS and c.id in row.stats
                     and row.stats[c.id][0] == best[c.id]):
                 text = f"**{text}**"

@@ -376,61 +376,6 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
     return "\n".join(lines)
 
 
-HEADLINE_KS = (10, 50)
-
-
-def _values(row: Row, col_id: str, columns: list[Column]) -> list[float]:
-    col = next(c for c in columns if c.id == col_id)
-    return [float(v) for v in (col.get(r) for r in row.records) if v is not None]
-
-
-def interval_table(table: Table) -> str:
-    """Mean, s.e. and the 95 % bootstrap interval over seeds of the test-average error."""
-    from gsd_bench.statistics import bootstrap_ci
-
-    ids = [f"test_average_k{k}" for k in HEADLINE_KS]
-    lines = ["| method | seeds | " + " | ".join(f"avg K={k}: mean ± s.e. | 95 % CI" for k in HEADLINE_KS) + " |",
-             "|---|---:|" + "---:|---|" * len(HEADLINE_KS)]
-    for row in table.rows:
-        cells = []
-        for col_id in ids:
-            values = _values(row, col_id, table.columns)
-            if not values:
-                cells += ["–", "–"]
-                continue
-            ci = bootstrap_ci(values)
-            cells += [fmt_pm(*row.stats[col_id][:2]), "–" if ci is None else f"[{fmt(ci[0])}, {fmt(ci[1])}]"]
-        lines.append(f"| `{row.label}` | {len(row.seeds)} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def improvement_matrix(table: Table, k: int = 10, selection: str | None = None) -> str | None:
-    """P(row's method has a lower test-average error at K than the column's), over seed pairs,
-    with its 95 % bootstrap interval; *better*/*worse* when the interval excludes 0.5. Rows are
-    compared only with rows chosen the same way (``selection``: None = the presets, else a rule)."""
-    from gsd_bench.statistics import improvement_ci, verdict
-
-    col_id = f"test_average_k{k}"
-    rows = [r for r in table.rows if r.method not in REFERENCE_ROWS and r.selection == selection
-            and len(_values(r, col_id, table.columns)) >= 2]
-    if len(rows) < 2:
-        return None
-    lines = ["| P(row < column) | " + " | ".join(f"`{r.label}`" for r in rows) + " |",
-             "|---|" + "---|" * len(rows)]
-    for a in rows:
-        cells = []
-        for b in rows:
-            if a is b:
-                cells.append("")
-                continue
-            ci = improvement_ci(_values(a, col_id, table.columns), _values(b, col_id, table.columns))
-            v = verdict(ci)
-            text = f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}]"
-            cells.append(f"**{text} {v}**" if v != "n.s." else f"{text} n.s.")
-        lines.append(f"| `{a.label}` | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def _versions(records: list[dict[str, Any]]) -> str:
     seen: dict[str, set[str]] = defaultdict(set)
     for r in records:
@@ -473,7 +418,9 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: 
     tuned: dict[tuple[str, str], list[str]] = defaultdict(list)
     for row in table.rows:
         if row.selection:
-            root = _tuning_root(row, records_dir)
+            from gsd_bench.selections import tuning_root
+
+            root = tuning_root(row, records_dir)
             if row.method not in tuned[(root, format_seeds(row.seeds))]:
                 tuned[(root, format_seeds(row.seeds))].append(row.method)
             continue
@@ -491,76 +438,6 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: 
     return cmds
 
 
-def _tuning_root(row: Row, records_dir: str) -> str:
-    """The ``gsd-bench tune --out`` folder of a selected row (``<root>/<point>/<domain>/…``)."""
-    root = Path(row.records[0]["_path"]).parents[4]
-    for base in (Path(records_dir), Path(records_dir).resolve()):
-        try:
-            return f"{records_dir}/{root.relative_to(base).as_posix()}"
-        except ValueError:
-            continue
-    return root.as_posix()
-
-
-def apply_selections(records: list[dict[str, Any]], results: Path,
-                     *, warn: Callable[[str], None] | None = None
-                     ) -> tuple[list[dict[str, Any]], list[dict], list[dict[str, Any]]]:
-    """Records under a ``gsd-bench tune`` folder (one with ``selection.json``) enter the tables only
-    as the points their rules selected, one copy per rule (tagged ``_selection``); all of them are
-    the grid. Returns (records for the tables, the selection entries, the grid's records)."""
-    from gsd_bench.tune import SELECTION_FILE, TuneError, load_selection
-
-    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
-    roots, entries, grid = [], [], []
-    for path in sorted(Path(results).rglob(SELECTION_FILE)):
-        try:
-            found = load_selection(path)
-        except TuneError as exc:
-            warn(str(exc))
-            continue
-        roots.append(path.parent.resolve())
-        entries += [dict(e, _root=str(path.parent)) for e in found]
-    out = []
-    for rec in records:
-        where = Path(rec["_path"]).resolve()
-        root = next((r for r in roots if r in where.parents), None)
-        if root is None:
-            out.append(rec)
-            continue
-        grid.append(rec)
-        for e in entries:
-            if (Path(e["_root"]).resolve() == root and (e["method"], e["domain"], e["split"], e["budget"])
-                    == (rec["method"], rec["domain"], rec["split"], rec["budget"])
-                    and e["overrides"] == (rec.get("overrides") or {})):
-                out.append(dict(rec, _selection=e["rule"]))
-    return out, entries, grid
-
-
-def tuning_table(entries: list[dict], grid: list[dict[str, Any]], domain: str, split: str,
-                 budget: str) -> str | None:
-    """The whole tuning grid of one table, from its records: every point's mean errors, return
-    and diagnostics over seeds, and which rule selected it."""
-    from gsd_bench.tune import score_points
-
-    mine = [e for e in entries if (e["domain"], e["split"], e["budget"]) == (domain, split, budget)]
-    if not mine:
-        return None
-    chosen: dict[tuple[str, str], list[str]] = defaultdict(list)
-    for e in mine:
-        chosen[(e["method"], json.dumps(e["overrides"], sort_keys=True))].append(e["rule"])
-    scores = score_points(r for r in grid if (r["domain"], r["split"], r["budget"]) == (domain, split, budget))
-    lines = ["| method | point | seeds | train avg K=10 | test avg K=10 | return | log-q gain | λ max | violated pairs "
-             "| collapsed | selected by |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
-    for (method, *_), points in sorted(scores.items()):
-        for p in points:
-            opts = ", ".join(f"{k}={v}" for k, v in sorted(p.overrides.items())) or "preset"
-            rules = ", ".join(chosen.get((method, json.dumps(p.overrides, sort_keys=True)), [])) or ""
-            lines.append(f"| `{method}` | {opts} | {len(p.seeds)} | {fmt(p.train_k10)} | {fmt(p.test_k10)} "
-                         f"| {fmt(p.normalized_return)} | {fmt(p.log_q_gain)} | {fmt(p.lambda_max)} "
-                         f"| {fmt(p.constraint_violation)} | {p.collapsed}/{len(p.seeds)} | {rules} |")
-    return "\n".join(lines)
-
-
 def _pool(records: list[dict[str, Any]]) -> str:
     pools = sorted({int(r.get("pool_size", 0)) for r in records})
     eps = sorted({int(r.get("episodes_per_behavior", 1)) for r in records})
@@ -571,6 +448,8 @@ def _pool(records: list[dict[str, Any]]) -> str:
 def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, records_dir: str,
                     out_dir: str, selections: list[dict] | None = None,
                     grid_records: list[dict[str, Any]] | None = None) -> str:
+    from gsd_bench import orderings
+    from gsd_bench import selections as selections_mod
     from gsd_bench.sweep import format_seeds
 
     first = tables[0].records[0]
@@ -620,9 +499,9 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             "### Intervals and orderings", "",
             "95 % percentile-bootstrap intervals over seeds (with 5 seeds they cannot reach beyond the "
             "observed values, so read them as a lower bound on the uncertainty).", "",
-            interval_table(table), "",
+            orderings.interval_table(table), "",
         ]
-        matrices = [(sel, improvement_matrix(table, selection=sel))
+        matrices = [(sel, orderings.improvement_matrix(table, selection=sel))
                     for sel in [None, *sorted({r.selection for r in table.rows if r.selection})]]
         matrices = [(sel, m) for sel, m in matrices if m is not None]
         if matrices:
@@ -633,7 +512,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             for sel, matrix in matrices:
                 parts += [f"*{'presets (untuned)' if sel is None else f'configs selected by rule `{sel}`'}*", "",
                           matrix, ""]
-        grid = tuning_table(selections or [], grid_records or [], domain, split, table.budget)
+        grid = selections_mod.tuning_table(selections or [], grid_records or [], domain, split, table.budget)
         if grid is not None:
             from gsd_bench.tune import RULE_DOCS
 
@@ -650,6 +529,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
 
 def render_csv(tables: list[Table]) -> str:
     """One row per (budget, method, overrides); every metric's mean, s.e. and the paper's cell."""
+    from gsd_bench import orderings
     from gsd_bench.statistics import bootstrap_ci
     from gsd_bench.sweep import format_seeds
 
@@ -664,7 +544,7 @@ def render_csv(tables: list[Table]) -> str:
         for c in t.diagnostic_columns:
             if c.id not in {x.id for x in columns}:
                 columns.append(c)
-    ci_ids = [f"test_average_k{k}" for k in HEADLINE_KS]
+    ci_ids = [f"test_average_k{k}" for k in orderings.HEADLINE_KS]
     for c in columns:
         header += [c.id, f"{c.id}_se"] + ([f"{c.id}_paper", f"{c.id}_paper_se"] if c.paper else [])
     header += [f"{i}_ci95_{end}" for i in ci_ids for end in ("low", "high")]
@@ -687,7 +567,7 @@ def render_csv(tables: list[Table]) -> str:
                     p = row.paper.get(c.id)
                     line += [_num(p[0]) if p else "", _num(p[1]) if p else ""]
             for i in ci_ids:
-                ci = bootstrap_ci(_values(row, i, t.columns))
+                ci = bootstrap_ci(orderings.seed_values(row, i, t.columns))
                 line += [_num(ci[0]), _num(ci[1])] if ci else ["", ""]
             w.writerow(line)
     return buf.getvalue()
@@ -775,6 +655,8 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
     records = load_records(results)
     if not include_stale:
         records = drop_stale(records)
+    from gsd_bench.selections import apply_selections
+
     records, selections, grid_records = apply_selections(records, results)
     if not records:
         raise FileNotFoundError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")

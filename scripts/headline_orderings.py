@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gsd_bench.leaderboard import _values, apply_selections, build_tables, drop_stale, load_records
+from gsd_bench.leaderboard import build_tables, drop_stale, load_records
+from gsd_bench.orderings import seed_values
+from gsd_bench.selections import apply_selections
 from gsd_bench.statistics import improvement_ci, verdict
 
 PAIRS = (("gsd", "ig"), ("gsd", "ig-condist"))
@@ -25,7 +27,7 @@ def main() -> None:
     records = drop_stale(load_records(Path(args.results)), warn=lambda _: None)
     records, _, _ = apply_selections(records, Path(args.results), warn=lambda _: None)
     col = f"test_average_k{args.k}"
-    print(f"| domain | split | tier | configs | pair | seeds | means | P(GSD lower), 95 % CI | verdict |")
+    print("| domain | split | tier | configs | pair | seeds | means | P(GSD lower), 95 % CI | verdict |")
     print("|---|---|---|---|---|---|---|---|---|")
     for table in build_tables(records):
         groups = sorted({r.selection for r in table.rows}, key=lambda s: (s is not None, s or ""))
@@ -34,7 +36,7 @@ def main() -> None:
             for a, b in PAIRS:
                 if a not in rows or b not in rows:
                     continue
-                x, y = _values(rows[a], col, table.columns), _values(rows[b], col, table.columns)
+                x, y = seed_values(rows[a], col, table.columns), seed_values(rows[b], col, table.columns)
                 ci = improvement_ci(x, y)
                 if ci is None:
                     continue

@@ -20,7 +20,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
-SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots")
+SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots",
+                      "gsd_bench.export")
 
 
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
@@ -36,13 +37,14 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
 def _input_errors() -> tuple[type[BaseException], ...]:
     from gsd_bench.demos import DemoFileError
     from gsd_bench.domains import UnknownDomainError
+    from gsd_bench.export import ExportError
     from gsd_bench.plugins import PluginError, UnknownMethodError
     from gsd_bench.rollout import BehaviorError
     from gsd_bench.runner import BudgetError, ConfigError, OutputError
     from gsd_bench.splits import UnknownSplitError
     from gsd_bench.tune import TuneError
 
-    return (DemoFileError, UnknownDomainError, PluginError, UnknownMethodError, BehaviorError,
+    return (DemoFileError, UnknownDomainError, ExportError, PluginError, UnknownMethodError, BehaviorError,
             BudgetError, ConfigError, OutputError, UnknownSplitError, TuneError, argparse.ArgumentTypeError)
 
 

@@ -164,9 +164,9 @@ def run(
     spec, budget = validate(job)
     demo_set = demos_mod.load(job.domain, demos_dir)
     train_demos, val_demos = demo_set.split(job.split)
-    check_writable(job.run_dir(out))
     method = make_method(job.method) if method is None else method
-    apply_overrides(method, job.method, job.overrides)
+    apply_overrides(method, job.method, job.overrides)  # bad options are refused before anything is written
+    check_writable(job.run_dir(out))
     task = make_task(spec, job.split, val_demos)
     ckpt = job.checkpoint_dir(out)
     set_context = getattr(method, "set_context", None)

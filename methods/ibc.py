@@ -69,7 +69,7 @@ class IBC(OfflineMethod):
     """Implicit BC with an InfoNCE-trained energy and Langevin sampling."""
 
     Config = IBCConfig
-    GRAD_STEPS = {"smoke": 50, "quick": 2000, "paper": 10000}
+    GRAD_STEPS = {"smoke": 50, "quick": 1000, "paper": 10000}
     validation_no_grad = False  # the counter-examples need ∇ₐE
 
     def build(self, obs_dim: int, act_dim: int) -> nn.ModuleDict:

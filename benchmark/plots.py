@@ -18,7 +18,7 @@ import argparse
 import json
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -160,14 +160,21 @@ def _figure_legend(fig, axes) -> None:
 
 
 def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | None = None, k: int = 50,
-                  stat: str = "average") -> Path:
-    """Recovery error at K vs normalised return (mean ± s.e. both ways); one panel per (domain, split)."""
+                  stat: str = "average", methods: Sequence[str] | None = None, title: str | None = None) -> Path:
+    """Recovery error at K vs normalised return (mean ± s.e. both ways); one panel per (domain, split).
+    ``methods``: only these methods' records (paper Fig. 12 is this plot for GSD and the offline ones)."""
     from gsd_bench.leaderboard import mean_se
 
     if k not in KS:
         from gsd_bench.runner import ConfigError
 
         raise ConfigError(f"--k must be one of {', '.join(map(str, KS))}, got {k}")
+    if methods is not None:
+        from gsd_bench.runner import ConfigError
+
+        records = [r for r in records if r["method"] in set(methods)]
+        if not records:
+            raise ConfigError(f"no records of the methods {', '.join(methods)}")
     records, budget = _select_tier(records, budget)
     plt = _pyplot()
     cells = _cells(records)
@@ -191,7 +198,8 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
         ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better{', log scale' if log else ''})")
         ax.grid(alpha=0.3)
     _figure_legend(fig, axes)
-    fig.suptitle(f"Recovery vs task performance — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
+    fig.suptitle(f"{title or 'Recovery vs task performance'} — budget tier {budget}, mean ± s.e. over seeds",
+                 fontsize=10)
     return _save(fig, out)
 
 
@@ -363,6 +371,16 @@ def add_parser(subparsers) -> None:
     s.add_argument("--stat", default="average", choices=("average", "worst"))
     s.set_defaults(func=cmd_tradeoff)
 
+    s = sub.add_parser("offline", help="paper Fig. 12: the offline baselines vs GSD, return vs recovery error")
+    s.add_argument("--results", default="results", help="records folder (default: results)")
+    s.add_argument("--out", default="figures", help="output folder (default: figures)")
+    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
+    s.add_argument("--k", type=int, default=50, help="K (default: 50)")
+    s.add_argument("--stat", default="average", choices=("average", "worst"))
+    s.add_argument("--methods", default=",".join(FIG12_METHODS),
+                   help=f"comma-separated methods (default: {','.join(FIG12_METHODS)})")
+    s.set_defaults(func=cmd_offline)
+
     for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6)"),
                         ("pointmaze", "paper Fig. 2: latent map and rolled-out paths coloured by latent")):
         s = sub.add_parser(name, help=help_)
@@ -416,6 +434,21 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
     tiers = sorted({r["budget"] for r in recs})
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
     path = plot_tradeoff(recs, Path(args.out) / f"tradeoff-{tier}.png", budget=args.budget, k=args.k, stat=args.stat)
+    print(f"wrote {path}")
+    return 0
+
+
+FIG12_METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
+"""Paper Fig. 12's methods: GSD against the offline baselines of App. D."""
+
+
+def cmd_offline(args: argparse.Namespace) -> int:
+    recs = _records(args.results)
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    tiers = sorted({r["budget"] for r in recs if r["method"] in methods})
+    tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
+    path = plot_tradeoff(recs, Path(args.out) / f"fig12-offline-{tier}.png", budget=args.budget, k=args.k,
+                         stat=args.stat, methods=methods, title="Offline baselines vs GSD (paper Fig. 12)")
     print(f"wrote {path}")
     return 0
 

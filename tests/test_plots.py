@@ -174,3 +174,11 @@ def test_a_row_orders_of_magnitude_worse_puts_the_panel_on_a_log_axis(tmp_path):
     assert not _needs_log_axis(flat) and flat.get_yscale() == "linear"
     assert _needs_log_axis(spread) and spread.get_yscale() == "log"
     plt.close(fig)
+
+
+def test_offline_figure_keeps_only_the_named_methods(records, tmp_path):
+    offline = records + [make_record("bc-vae", s, base=0.6, ret=0.5) for s in range(3)]
+    path = plots.plot_tradeoff(offline, tmp_path / "fig12.png", methods=["gsd", "bc-vae"], title="Fig. 12")
+    assert_real_png(path)
+    with pytest.raises(ConfigError, match="no records of the methods"):
+        plots.plot_tradeoff(records, tmp_path / "none.png", methods=["diffusion"])

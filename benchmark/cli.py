@@ -16,8 +16,11 @@ from gsd_bench.api import TIERS
 from gsd_bench.domains import domain_ids
 from gsd_bench.splits import SPLITS
 
+EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+LOG_DIR_ENV = "GSD_BENCH_LOG_DIR"
+"""Where crash logs go (default: ``<temp dir>/gsd-bench-logs``)."""
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
 SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots",
@@ -189,6 +192,33 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # one line, not a traceback; records are written atomically, so none is half-written
         print("gsd-bench: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Exception as exc:  # not bad input: a bug here or in a plug-in; the traceback goes to a file
+        log = _write_crash_log(exc)
+        print(f"gsd-bench: unexpected error: {type(exc).__name__}: {exc}. This is not a problem with your "
+              f"input but a failure inside gsd-bench or a plug-in method; no partial record was written. "
+              f"The full traceback is in {log} — please include it when you report the problem.",
+              file=sys.stderr)
+        return EXIT_FAILURE
+
+
+def _write_crash_log(exc: BaseException) -> Path:
+    """Save the traceback of an unexpected failure, with the command line, and return the log's path."""
+    import os
+    import tempfile
+    import time
+    import traceback
+
+    folder = Path(os.environ.get(LOG_DIR_ENV) or Path(tempfile.gettempdir()) / "gsd-bench-logs")
+    text = (f"command: gsd-bench {' '.join(sys.argv[1:])}\ntime: {time.strftime('%Y-%m-%dT%H:%M:%S%z')}\n\n"
+            + "".join(traceback.format_exception(exc)))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+        path.write_text(text)
+        return path
+    except OSError:  # an unwritable log folder must not hide the error itself
+        print(text, file=sys.stderr)
+        return Path("(stderr above: the log folder was not writable)")
 
 
 if __name__ == "__main__":

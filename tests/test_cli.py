@@ -221,3 +221,22 @@ def _with_func(parser, func):
         for sub in action.choices.values():
             sub.set_defaults(func=func)
     return parser
+
+
+def test_an_unexpected_failure_exits_1_with_one_paragraph_and_the_traceback_in_a_log(monkeypatch, capsys, tmp_path):
+    from gsd_bench import cli
+
+    def broken(args):
+        raise ZeroDivisionError("a bug")
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), broken))
+    monkeypatch.setenv("GSD_BENCH_LOG_DIR", str(tmp_path / "logs"))
+    assert cli.main(["list"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "ZeroDivisionError: a bug" in err
+    (log,) = (tmp_path / "logs").iterdir()
+    assert str(log) in err
+    text = log.read_text()
+    assert "Traceback" in text and "ZeroDivisionError" in text and "broken" in text

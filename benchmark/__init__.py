@@ -7,7 +7,10 @@ is ``gsd_bench.methods`` (setuptools ``package-dir``), so that no generic top-le
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gsd_bench.records import RunRecord
 
 __version__ = "0.1.0"
 __all__ = ["evaluate", "load_records"]
@@ -34,8 +37,11 @@ def evaluate(method: Any, *, domain: str = "pointmaze", split: str = "extrapolat
     return run(job, Path(out), progress=progress, method=instance, command=["gsd_bench.evaluate", repr(name)])
 
 
-def load_records(folder: str | Path) -> list[dict[str, Any]]:
-    """Every valid run record under ``folder`` (what ``gsd-bench leaderboard`` reads)."""
-    from gsd_bench.leaderboard import load_records as _load
+def load_records(folder: str | Path) -> list[RunRecord]:
+    """Every valid run record under ``folder`` (what ``gsd-bench leaderboard`` reads), each a
+    ``gsd_bench.records.RunRecord``: typed attributes (``rec.recovery_error``, ``rec.path``) and,
+    as before, read-only access by JSON key (``rec["method"]``). Files that are not valid records
+    are listed on stderr and left out; ``gsd_bench.records.load_records`` returns them instead."""
+    from gsd_bench.records import read_records
 
-    return _load(Path(folder))
+    return read_records(Path(folder))

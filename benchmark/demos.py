@@ -101,10 +101,34 @@ def generate(spec: DomainSpec, seed: int = DEMO_SEED) -> dict[str, np.ndarray]:
 
 
 def read_manifest(demos_dir: Path) -> dict:
+    """The manifest (checksums and per-domain metadata), validated; ``DemoFileError`` if damaged."""
     path = Path(demos_dir) / MANIFEST
     if not path.exists():
         return {"files": {}, "domains": {}}
-    return json.loads(path.read_text())
+    try:
+        manifest = json.loads(path.read_text())
+        problem = _manifest_problem(manifest)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        problem = f"not readable JSON: {exc}"
+    if problem:
+        raise DemoFileError(f"{path} is not a valid demo manifest ({problem}); restore it with "
+                            f"`git checkout -- {path}`, or delete it and run `gsd-bench generate-demos`")
+    return manifest
+
+
+def _manifest_problem(manifest: object) -> str | None:
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("files"), dict) \
+            or not isinstance(manifest.get("domains"), dict):
+        return "expected an object with 'files' and 'domains' objects"
+    for rel, entry in manifest["files"].items():
+        if not (isinstance(entry, dict) and isinstance(entry.get("sha256"), str) and len(entry["sha256"]) == 64
+                and isinstance(entry.get("bytes"), int) and not isinstance(entry["bytes"], bool)
+                and entry["bytes"] >= 0):
+            return f"entry {rel!r} needs a 64-character 'sha256' and a non-negative integer 'bytes'"
+    for name, entry in manifest["domains"].items():
+        if not isinstance(entry, dict):
+            return f"domain entry {name!r} is not an object"
+    return None
 
 
 def register_file(demos_dir: Path, rel: str, domain_entry: tuple[str, dict] | None = None) -> None:

@@ -3,7 +3,12 @@ probability-of-improvement matrices (``gsd_bench.statistics`` does the statistic
 
 from __future__ import annotations
 
-from gsd_bench.leaderboard import REFERENCE_ROWS, Column, Row, Table, fmt, fmt_pm
+from typing import TYPE_CHECKING
+
+from gsd_bench.display import fmt, fmt_pm, is_reference
+
+if TYPE_CHECKING:
+    from gsd_bench.leaderboard import Column, Row, Table
 
 HEADLINE_KS = (10, 50)
 
@@ -40,7 +45,7 @@ def improvement_matrix(table: Table, k: int = 10, selection: str | None = None) 
     from gsd_bench.statistics import improvement_ci, verdict
 
     col_id = f"test_average_k{k}"
-    rows = [r for r in table.rows if r.method not in REFERENCE_ROWS and r.selection == selection
+    rows = [r for r in table.rows if not is_reference(r.method) and r.selection == selection
             and len(seed_values(r, col_id, table.columns)) >= 2]
     if len(rows) < 2:
         return None

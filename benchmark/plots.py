@@ -16,16 +16,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from gsd_bench.display import reference_rank
+from gsd_bench.metrics import KS
+from gsd_bench.records import RunRecord, as_records, load_paper, read_records
 from gsd_bench.runner import LoadedModel, load_checkpoint
+from gsd_bench.statistics import mean_se
 
-KS = (10, 20, 30, 40, 50)
-REFERENCE_STYLE = {"oracle-full": dict(color="0.2", linestyle=":"), "oracle-train": dict(color="0.55", linestyle=":")}
+REFERENCE_GREYS = ("0.2", "0.55")
+"""Line colour of the reference rows (dotted), in their order; later ones take the last grey."""
 
 
 def _pyplot():
@@ -52,69 +57,73 @@ def _save(fig, path: Path) -> Path:
 # ----------------------------------------------------------------------------- record figures
 
 
-def _select_tier(records: list[dict[str, Any]], budget: str | None) -> tuple[list[dict[str, Any]], str]:
+def _select_tier(records: list[RunRecord], budget: str | None) -> tuple[list[RunRecord], str]:
     from gsd_bench.runner import ConfigError
 
-    tiers = sorted({r["budget"] for r in records})
+    tiers = sorted({r.budget for r in records})
     if budget is None:
         if len(tiers) != 1:
             raise ConfigError(f"records of several budget tiers ({', '.join(tiers)}); pick one with --budget")
         budget = tiers[0]
-    chosen = [r for r in records if r["budget"] == budget]
+    chosen = [r for r in records if r.budget == budget]
     if not chosen:
         raise ConfigError(f"no records of budget tier {budget!r} (found: {', '.join(tiers) or 'none'})")
     return chosen, budget
 
 
-def series(rec: dict[str, Any]) -> str:
-    """A record's curve: its method, the tuning rule that selected it and its ``--set`` overrides."""
-    name = f"{rec['method']} [{rec['_selection']}]" if rec.get("_selection") else rec["method"]
-    opts = ", ".join(f"{k}={v}" for k, v in sorted((rec.get("overrides") or {}).items()))
-    return f"{name} ({opts})" if opts else name
+def _reference_ranks(records: list[RunRecord]) -> dict[str, int]:
+    """Curves that are reference rows (their method's declared rank): a reference method's
+    records run as it is, not tuned or with ``--set`` options."""
+    out = {}
+    for r in records:
+        rank = reference_rank(r.method) if r.label == r.method else None
+        if rank is not None:
+            out[r.label] = rank
+    return out
 
 
-def _methods(records: list[dict[str, Any]]) -> list[str]:
-    from gsd_bench.leaderboard import REFERENCE_ROWS
+def _methods(records: list[RunRecord]) -> list[str]:
+    """Curves in legend order: the reference rows in their order, then the rest by name."""
+    names = sorted({r.label for r in records})
+    ranks = _reference_ranks(records)
+    return sorted((m for m in names if m in ranks), key=ranks.get) + [m for m in names if m not in ranks]
 
-    names = sorted({series(r) for r in records})
-    return [m for m in REFERENCE_ROWS if m in names] + [m for m in names if m not in REFERENCE_ROWS]
 
-
-def _colors(methods: list[str]) -> dict[str, Any]:
+def _colors(methods: list[str], ranks: Mapping[str, int]) -> dict[str, Any]:
     plt = _pyplot()
     cycle = plt.get_cmap("tab10")
-    others = [m for m in methods if m not in REFERENCE_STYLE]
-    out = {m: dict(REFERENCE_STYLE[m]) for m in methods if m in REFERENCE_STYLE}
+    others = [m for m in methods if m not in ranks]
+    out = {m: dict(color=REFERENCE_GREYS[min(ranks[m], len(REFERENCE_GREYS) - 1)], linestyle=":")
+           for m in methods if m in ranks}
     out.update({m: dict(color=cycle(i % 10), linestyle="-") for i, m in enumerate(others)})
     return out
 
 
-def _cells(records: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    cells: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+def _cells(records: list[RunRecord]) -> dict[tuple[str, str], list[RunRecord]]:
+    cells: dict[tuple[str, str], list[RunRecord]] = defaultdict(list)
     for r in records:
-        cells[(r["domain"], r["split"])].append(r)
+        cells[(r.domain, r.split)].append(r)
     return dict(sorted(cells.items()))
 
 
-def plot_recovery(records: list[dict[str, Any]], out: Path, *, budget: str | None = None,
+def plot_recovery(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, budget: str | None = None,
                   key: str = "recovery_error", paper: dict | None = None) -> Path:
-    """Recovery error vs K, mean ± s.e. band over seeds per method; one row per (domain, split)."""
-    from gsd_bench.leaderboard import mean_se
-
-    records, budget = _select_tier(records, budget)
+    """Recovery error vs K, mean ± s.e. band over seeds per method; one row per (domain, split).
+    ``records``: ``RunRecord``s (or record dicts, validated into them)."""
+    records, budget = _select_tier(as_records(records), budget)
     plt = _pyplot()
     cells = _cells(records)
     methods = _methods(records)
-    style = _colors(methods)
+    style = _colors(methods, _reference_ranks(records))
     fig, axes = plt.subplots(len(cells), 2, figsize=(11, 3.4 * len(cells)), squeeze=False, layout="constrained")
     for row, ((domain, split), recs) in enumerate(cells.items()):
         for col, stat in enumerate(("average", "worst")):
             ax = axes[row, col]
             for m in methods:
-                mine = [r for r in recs if series(r) == m]
+                mine = [r for r in recs if r.label == m]
                 if not mine:
                     continue
-                stats = [mean_se(r[key][stat][str(k)] for r in mine) for k in KS]
+                stats = [mean_se(getattr(r, key)[stat][str(k)] for r in mine) for k in KS]
                 mean = np.array([s[0] for s in stats])
                 se = np.array([s[1] or 0.0 for s in stats])
                 ax.plot(KS, mean, marker="o", ms=3, label=f"{m} (n={len(mine)})", **style[m])
@@ -159,12 +168,12 @@ def _figure_legend(fig, axes) -> None:
         fig.legend(list(handles.values()), list(handles), loc="outside right upper", fontsize=8)
 
 
-def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | None = None, k: int = 50,
-                  stat: str = "average", methods: Sequence[str] | None = None, title: str | None = None) -> Path:
+def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, budget: str | None = None,
+                  k: int = 50, stat: str = "average", methods: Sequence[str] | None = None,
+                  title: str | None = None) -> Path:
     """Recovery error at K vs normalised return (mean ± s.e. both ways); one panel per (domain, split).
     ``methods``: only these methods' records (paper Fig. 12 is this plot for GSD and the offline ones)."""
-    from gsd_bench.leaderboard import mean_se
-
+    records = as_records(records)
     if k not in KS:
         from gsd_bench.runner import ConfigError
 
@@ -172,23 +181,23 @@ def plot_tradeoff(records: list[dict[str, Any]], out: Path, *, budget: str | Non
     if methods is not None:
         from gsd_bench.runner import ConfigError
 
-        records = [r for r in records if r["method"] in set(methods)]
+        records = [r for r in records if r.method in set(methods)]
         if not records:
             raise ConfigError(f"no records of the methods {', '.join(methods)}")
     records, budget = _select_tier(records, budget)
     plt = _pyplot()
     cells = _cells(records)
     methods = _methods(records)
-    style = _colors(methods)
+    style = _colors(methods, _reference_ranks(records))
     fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
                              layout="constrained")
     for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
         for m in methods:
-            mine = [r for r in recs if series(r) == m]
+            mine = [r for r in recs if r.label == m]
             if not mine:
                 continue
-            x, xe, _ = mean_se(r["normalized_return"] for r in mine)
-            y, ye, _ = mean_se(r["recovery_error"][stat][str(k)] for r in mine)
+            x, xe, _ = mean_se(r.normalized_return for r in mine)
+            y, ye, _ = mean_se(r.recovery_error[stat][str(k)] for r in mine)
             ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
                         label=m)
             ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
@@ -396,17 +405,23 @@ def add_parser(subparsers) -> None:
         s.set_defaults(func=cmd_latent if name == "latent" else cmd_pointmaze)
 
 
-def _records(results: str) -> list[dict[str, Any]]:
-    from gsd_bench.leaderboard import load_records
+def _records(results: str) -> list[RunRecord]:
     from gsd_bench.runner import OutputError
 
-    recs = load_records(Path(results))
+    recs = read_records(Path(results))
     if not recs:
         raise OutputError(f"no run records under {results}; run `gsd-bench sweep … --out {results}` first")
     return recs
 
 
+CHECKPOINT_FIGURES = {"latent": "latent", "pointmaze": "fig2"}
+"""``gsd-bench plot`` subcommand → file-name prefix of the figure it draws from a checkpoint."""
+_CHECKPOINT_FIGURE = re.compile(rf"^({'|'.join(CHECKPOINT_FIGURES.values())})-([a-z0-9_]+)-"
+                                r"(interpolation|extrapolation)-(.+)-seed(\d+)$")
+
+
 def _stem(checkpoint: str) -> str:
+    """``<domain>-<split>-<method>-seed<N>`` of a checkpoint's figure (after its prefix)."""
     from gsd_bench.runner import JobSpec, OutputError
 
     try:
@@ -416,13 +431,22 @@ def _stem(checkpoint: str) -> str:
     return f"{job.domain}-{job.split}-{job.method.replace(':', '--').replace('/', '_')}-seed{job.seed}"
 
 
-def cmd_recovery(args: argparse.Namespace) -> int:
-    from gsd_bench.leaderboard import load_paper
+def parse_checkpoint_figure(stem: str) -> tuple[str, str, str, str, str] | None:
+    """Inverse of the checkpoint figures' names: (subcommand, domain, split, method, seed) of
+    ``<prefix>-<domain>-<split>-<method>-seed<N>``, or None for another figure."""
+    m = _CHECKPOINT_FIGURE.match(stem)
+    if not m:
+        return None
+    prefix, domain, split, method, seed = m.groups()
+    plot = next(cmd for cmd, p in CHECKPOINT_FIGURES.items() if p == prefix)
+    return plot, domain, split, method, seed
 
+
+def cmd_recovery(args: argparse.Namespace) -> int:
     recs = _records(args.results)
     key = "train_recovery_error" if args.train else "recovery_error"
     name = "recovery-train" if args.train else "recovery"
-    tier = args.budget or (sorted({r["budget"] for r in recs})[0] if len({r["budget"] for r in recs}) == 1 else None)
+    tier = args.budget or (sorted({r.budget for r in recs})[0] if len({r.budget for r in recs}) == 1 else None)
     path = plot_recovery(recs, Path(args.out) / f"{name}-{tier or 'all'}.png", budget=args.budget, key=key,
                          paper=load_paper())
     print(f"wrote {path}")
@@ -431,7 +455,7 @@ def cmd_recovery(args: argparse.Namespace) -> int:
 
 def cmd_tradeoff(args: argparse.Namespace) -> int:
     recs = _records(args.results)
-    tiers = sorted({r["budget"] for r in recs})
+    tiers = sorted({r.budget for r in recs})
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
     path = plot_tradeoff(recs, Path(args.out) / f"tradeoff-{tier}.png", budget=args.budget, k=args.k, stat=args.stat)
     print(f"wrote {path}")
@@ -445,7 +469,7 @@ FIG12_METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
 def cmd_offline(args: argparse.Namespace) -> int:
     recs = _records(args.results)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    tiers = sorted({r["budget"] for r in recs if r["method"] in methods})
+    tiers = sorted({r.budget for r in recs if r.method in methods})
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
     path = plot_tradeoff(recs, Path(args.out) / f"fig12-offline-{tier}.png", budget=args.budget, k=args.k,
                          stat=args.stat, methods=methods, title="Offline baselines vs GSD (paper Fig. 12)")
@@ -454,14 +478,14 @@ def cmd_offline(args: argparse.Namespace) -> int:
 
 
 def cmd_latent(args: argparse.Namespace) -> int:
-    path = plot_latent(Path(args.checkpoint), Path(args.out) / f"latent-{_stem(args.checkpoint)}.png",
+    path = plot_latent(Path(args.checkpoint), Path(args.out) / f"{CHECKPOINT_FIGURES['latent']}-{_stem(args.checkpoint)}.png",
                        extent=args.extent, resolution=args.resolution, min_return=args.min_return, seed=args.seed)
     print(f"wrote {path}")
     return 0
 
 
 def cmd_pointmaze(args: argparse.Namespace) -> int:
-    path = plot_pointmaze(Path(args.checkpoint), Path(args.out) / f"fig2-{_stem(args.checkpoint)}.png",
+    path = plot_pointmaze(Path(args.checkpoint), Path(args.out) / f"{CHECKPOINT_FIGURES['pointmaze']}-{_stem(args.checkpoint)}.png",
                           n_trajectories=args.trajectories, extent=args.extent, resolution=args.resolution,
                           min_return=args.min_return, seed=args.seed)
     print(f"wrote {path}")

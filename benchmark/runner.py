@@ -82,8 +82,19 @@ def _safe(name: str) -> str:
     return name.replace(":", "--").replace("/", "_")
 
 
+SEED_MAX = 2**31 - 1
+"""Seeds are integers in [0, SEED_MAX] (what every random generator used here accepts)."""
+
+
+def check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+        raise ConfigError(f"seed must be an integer in [0, {SEED_MAX}], got {seed!r}; e.g. --seed 0")
+    return seed
+
+
 def validate(job: JobSpec) -> tuple[DomainSpec, Budget]:
-    """Check domain, split and budget before any work; raises with the valid choices."""
+    """Check domain, split, seed and budget before any work; raises with the valid choices."""
+    check_seed(job.seed)
     spec = get_domain(job.domain)
     check_split(job.split)
     return spec, get_budget(spec, job.budget)
@@ -206,7 +217,14 @@ def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> Loade
     job_file = checkpoint / "job.json"
     if not job_file.exists():
         raise OutputError(f"{checkpoint} is not a checkpoint folder (no job.json); pass a seed<N>.ckpt folder")
-    job = JobSpec(**json.loads(job_file.read_text()))
+    try:
+        fields = json.loads(job_file.read_text())
+        if not isinstance(fields, dict):
+            raise TypeError(f"expected a JSON object, got {type(fields).__name__}")
+        job = JobSpec(**fields)
+    except (OSError, ValueError, TypeError) as exc:
+        raise OutputError(f"{job_file} is unreadable ({exc}); the checkpoint is damaged — re-run its job "
+                          f"to re-create it") from exc
     spec, _ = validate(job)
     _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
     method = make_method(job.method)
@@ -215,7 +233,13 @@ def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> Loade
     if not callable(load):
         raise ConfigError(f"method {job.method!r} cannot load checkpoints (it has no load())")
     task = make_task(spec, job.split, val_demos)
-    load(checkpoint, task)
+    try:
+        load(checkpoint, task)
+    except Exception as exc:  # whatever a plug-in's loader raises on a damaged file, the file is refused
+        raise OutputError(f"the checkpoint {checkpoint} could not be loaded by method {job.method!r} "
+                          f"({type(exc).__name__}: {exc}); it is damaged or from another version — re-create "
+                          f"it with `gsd-bench evaluate --method {job.method} --domain {job.domain} "
+                          f"--split {job.split} --seed {job.seed} --budget {job.budget}`") from exc
     return LoadedModel(method=method, job=job, spec=spec, task=task)
 
 

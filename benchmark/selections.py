@@ -3,17 +3,23 @@ points, the tuning-grid table, and the ``tune`` command that reproduces them."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Callable
 
-from gsd_bench.leaderboard import Row, fmt
+from gsd_bench.display import fmt
+from gsd_bench.records import RunRecord
+
+if TYPE_CHECKING:
+    from gsd_bench.leaderboard import Row
+
 
 def tuning_root(row: Row, records_dir: str) -> str:
     """The ``gsd-bench tune --out`` folder of a selected row (``<root>/<point>/<domain>/…``)."""
-    root = Path(row.records[0]["_path"]).parents[4]
+    root = row.records[0].path.parents[4]
     for base in (Path(records_dir), Path(records_dir).resolve()):
         try:
             return f"{records_dir}/{root.relative_to(base).as_posix()}"
@@ -22,12 +28,12 @@ def tuning_root(row: Row, records_dir: str) -> str:
     return root.as_posix()
 
 
-def apply_selections(records: list[dict[str, Any]], results: Path,
+def apply_selections(records: list[RunRecord], results: Path,
                      *, warn: Callable[[str], None] | None = None
-                     ) -> tuple[list[dict[str, Any]], list[dict], list[dict[str, Any]]]:
+                     ) -> tuple[list[RunRecord], list[dict], list[RunRecord]]:
     """Records under a ``gsd-bench tune`` folder (one with ``selection.json``) enter the tables only
-    as the points their rules selected, one copy per rule (tagged ``_selection``); all of them are
-    the grid. Returns (records for the tables, the selection entries, the grid's records)."""
+    as the points their rules selected, one copy per rule (its ``selection`` set to the rule); all
+    of them are the grid. Returns (records for the tables, the selection entries, the grid's records)."""
     from gsd_bench.tune import SELECTION_FILE, TuneError, load_selection
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
@@ -42,21 +48,21 @@ def apply_selections(records: list[dict[str, Any]], results: Path,
         entries += [dict(e, _root=str(path.parent)) for e in found]
     out = []
     for rec in records:
-        where = Path(rec["_path"]).resolve()
-        root = next((r for r in roots if r in where.parents), None)
+        where = rec.path.resolve() if rec.path is not None else None
+        root = None if where is None else next((r for r in roots if r in where.parents), None)
         if root is None:
             out.append(rec)
             continue
         grid.append(rec)
         for e in entries:
             if (Path(e["_root"]).resolve() == root and (e["method"], e["domain"], e["split"], e["budget"])
-                    == (rec["method"], rec["domain"], rec["split"], rec["budget"])
-                    and e["overrides"] == (rec.get("overrides") or {})):
-                out.append(dict(rec, _selection=e["rule"]))
+                    == (rec.method, rec.domain, rec.split, rec.budget)
+                    and e["overrides"] == rec.overrides):
+                out.append(dataclasses.replace(rec, selection=e["rule"]))
     return out, entries, grid
 
 
-def tuning_table(entries: list[dict], grid: list[dict[str, Any]], domain: str, split: str,
+def tuning_table(entries: list[dict], grid: list[RunRecord], domain: str, split: str,
                  budget: str) -> str | None:
     """The whole tuning grid of one table, from its records: every point's mean errors, return
     and diagnostics over seeds, and which rule selected it."""
@@ -68,7 +74,7 @@ def tuning_table(entries: list[dict], grid: list[dict[str, Any]], domain: str, s
     chosen: dict[tuple[str, str], list[str]] = defaultdict(list)
     for e in mine:
         chosen[(e["method"], json.dumps(e["overrides"], sort_keys=True))].append(e["rule"])
-    scores = score_points(r for r in grid if (r["domain"], r["split"], r["budget"]) == (domain, split, budget))
+    scores = score_points(r for r in grid if (r.domain, r.split, r.budget) == (domain, split, budget))
     lines = ["| method | point | seeds | train avg K=10 | test avg K=10 | return | log-q gain | λ max | violated pairs "
              "| collapsed | selected by |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for (method, *_), points in sorted(scores.items()):

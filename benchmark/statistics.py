@@ -1,4 +1,5 @@
-"""Interval estimates over training seeds, in the spirit of ``rliable`` (Agarwal et al., 2021).
+"""Statistics over training seeds: mean ± standard error, and interval estimates in the spirit
+of ``rliable`` (Agarwal et al., 2021).
 
 A leaderboard cell is one task (domain × split × tier), so the stratified bootstrap reduces to
 resampling that cell's seeds; comparing two methods resamples each one's seeds independently
@@ -12,15 +13,29 @@ the tables say so and report it beside mean ± s.e., not instead of it.
 
 from __future__ import annotations
 
-from typing import Sequence
-
+import math
 import warnings
+from typing import Iterable, Sequence
 
 import numpy as np
 
 CONFIDENCE = 0.95
 RESAMPLES = 5000
 SEED = 0
+
+
+def mean_se(values: Iterable[float]) -> tuple[float, float | None, int]:
+    """Mean, standard error (sample std with ddof 1 over √n; None for one value) and n — the
+    mean ± s.e. of every table cell and figure band."""
+    v = [float(x) for x in values]
+    n = len(v)
+    if n == 0:
+        raise ValueError("mean_se needs at least one value")
+    m = sum(v) / n
+    if n == 1:
+        return m, None, 1
+    var = sum((x - m) ** 2 for x in v) / (n - 1)
+    return m, math.sqrt(var) / math.sqrt(n), n
 
 
 def bootstrap_ci(values: Sequence[float], *, confidence: float = CONFIDENCE,

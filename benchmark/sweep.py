@@ -59,6 +59,8 @@ class SweepError(ValueError):
 
 def parse_seeds(text: str) -> list[int]:
     """``"0-4"`` → [0, 1, 2, 3, 4]; ``"0,2,7-8"`` → [0, 2, 7, 8] (sorted, duplicates dropped)."""
+    from gsd_bench.runner import SEED_MAX
+
     seeds: set[int] = set()
     for part in str(text).split(","):
         part = part.strip()
@@ -68,18 +70,25 @@ def parse_seeds(text: str) -> list[int]:
         try:
             if sep:
                 a, b = int(lo), int(hi)
-                if b < a:
+                if b < a or a < 0 or b - a >= MAX_SWEEP_SEEDS or b > SEED_MAX:
                     raise ValueError
                 seeds.update(range(a, b + 1))
             else:
                 seeds.add(int(part))
+            if min(seeds) < 0 or max(seeds) > SEED_MAX or len(seeds) > MAX_SWEEP_SEEDS:
+                raise ValueError
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"--seeds expects non-negative integers and ranges like 0-4 or 0,2,5-7, got {text!r}"
+                f"--seeds expects integers in [0, {SEED_MAX}] and ranges like 0-4 or 0,2,5-7 (at most "
+                f"{MAX_SWEEP_SEEDS} seeds), got {text!r}"
             ) from None
     if not seeds:
         raise argparse.ArgumentTypeError(f"--seeds selects no seed: {text!r}")
     return sorted(seeds)
+
+
+MAX_SWEEP_SEEDS = 10_000
+"""At most this many seeds per sweep (a typo like 0-99999999 must not allocate a huge grid)."""
 
 
 def format_seeds(seeds: list[int]) -> str:

@@ -20,6 +20,7 @@ from torch import nn
 
 from gsd_bench.api import Behaviors, Budget, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
+from gsd_bench.methods.configs import check_ranges, typed_values
 from gsd_bench.types import Trajectory
 
 GRAD_STEPS = {"smoke": 200, "quick": 3000, "paper": 10000}
@@ -37,6 +38,12 @@ class BCConfig:
     """Gradient steps; 0 picks by budget tier (smoke 200, quick 3000, paper 10000)."""
     eval_every: int = 100
     """Validation check interval (gradient steps) for early stopping."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        for name, low in (("batch_size", 1), ("grad_steps", 0), ("eval_every", 1)):
+            if getattr(self, name) < low:
+                raise ValueError(f"{name} must be at least {low}, got {getattr(self, name)}")
 
 
 def _mlp(inp: int, out: int, hidden: int) -> nn.Sequential:
@@ -70,13 +77,7 @@ class BC:
         self.env_steps_used = 0
 
     def set_overrides(self, overrides: dict[str, str]) -> None:
-        fields = {f.name: f for f in dataclasses.fields(BCConfig)}
-        changes = {}
-        for key, value in overrides.items():
-            if key not in fields:
-                raise ValueError(f"unknown option {key!r}; valid: {', '.join(fields)}")
-            changes[key] = type(getattr(self.cfg, key))(value)
-        self.cfg = dataclasses.replace(self.cfg, **changes)
+        self.cfg = dataclasses.replace(self.cfg, **typed_values(BCConfig, dict(overrides), where="--set"))
 
     def config(self) -> dict:
         return dataclasses.asdict(self.cfg)

@@ -69,7 +69,11 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
                 value = json.loads(text.lower() if text.lower() in ("true", "false") else text)
             except json.JSONDecodeError:
                 if typing.get_origin(base) is tuple:
-                    value = [json.loads(v) for v in text.strip("()[]").split(",") if v.strip()]
+                    try:
+                        value = [json.loads(v) for v in text.strip("()[]").split(",") if v.strip()]
+                    except json.JSONDecodeError:
+                        raise ValueError(f"{key}: cannot read {value!r} as a list of numbers, "
+                                         f"e.g. {key}=100,100") from None
                 else:
                     raise ValueError(f"{key}: cannot read {value!r} as {base.__name__}") from None
     if value is None:
@@ -92,7 +96,8 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
             return bool(value)
         raise ValueError(f"{key}: expected true or false, got {value!r}")
     if base is int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or (isinstance(value, float) and not math.isfinite(value)) or float(value) != int(value)):
             raise ValueError(f"{key}: expected an integer, got {value!r}")
         return int(value)
     if base is float:
@@ -105,6 +110,37 @@ def coerce(key: str, value: Any, tp: Any) -> Any:
     if base is str:
         return str(value)
     raise TypeError(f"{key}: unsupported field type {tp!r}")
+
+
+MAX_WIDTH = 4096
+"""Largest hidden-layer width any method accepts (a typo like 1e8 must not try to allocate)."""
+MAX_LATENT = 64
+"""Largest latent dimension accepted."""
+NON_NEGATIVE = ("lambda_c", "lambda_s", "lambda_init", "slack")
+
+
+def check_ranges(cfg: Any) -> None:
+    """The ranges every method's config shares, by field-name convention: widths in [1, MAX_WIDTH],
+    ``latent_dim`` in [1, MAX_LATENT], learning rates > 0, weights / coefficients / decays ≥ 0,
+    discounts in [0, 1]. Raises ``ValueError`` naming the option, the value and the range."""
+    for f in dataclasses.fields(cfg):
+        name, value = f.name, getattr(cfg, f.name)
+        if value is None or isinstance(value, (str, bool)):
+            continue
+        if name in ("hidden", "dec_hidden"):
+            widths = value if isinstance(value, tuple) else (value,)
+            if not all(1 <= w <= MAX_WIDTH for w in widths):
+                raise ValueError(f"{name}={value!r}: every width must be in [1, {MAX_WIDTH}], e.g. {name}=100")
+        elif name == "latent_dim" and not 1 <= value <= MAX_LATENT:
+            raise ValueError(f"latent_dim={value}: must be in [1, {MAX_LATENT}], e.g. latent_dim=2")
+        elif (name == "lr" or name.endswith("_lr")) and not value > 0:
+            raise ValueError(f"{name}={value}: a learning rate must be positive, e.g. {name}=1e-3")
+        elif (name.endswith(("_weight", "_coef", "_decay")) or name in NON_NEGATIVE) and value < 0:
+            raise ValueError(f"{name}={value}: must be non-negative")
+        elif name in ("gamma", "gae_lambda") and not 0 <= value <= 1:
+            raise ValueError(f"{name}={value}: must be in [0, 1]")
+        elif name in ("clip", "max_grad_norm", "bc_halflife") and not value > 0:
+            raise ValueError(f"{name}={value}: must be positive")
 
 
 def typed_values(cls: type, values: dict[str, Any], *, where: str) -> dict[str, Any]:

@@ -34,7 +34,7 @@ from torch import nn
 
 from gsd_bench.api import Budget, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
-from gsd_bench.methods.configs import typed_values
+from gsd_bench.methods.configs import check_ranges, typed_values
 from gsd_bench.types import Trajectory
 
 MODEL_FILE = "model.safetensors"
@@ -62,6 +62,7 @@ class OfflineConfig:
     """Gradient-norm clip; None = no clip."""
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         for name in ("hidden", "batch_size", "eval_every"):
             _at_least(name, getattr(self, name), 1)
         _at_least("grad_steps", self.grad_steps, 0)
@@ -71,8 +72,6 @@ class OfflineConfig:
             raise ValueError(f"weight_decay must be non-negative, got {self.weight_decay}")
         if self.grad_clip is not None and self.grad_clip <= 0:
             raise ValueError(f"grad_clip must be positive (or none), got {self.grad_clip}")
-        if self.hidden > 65536:
-            raise ValueError(f"hidden={self.hidden} is too large (at most 65536)")
 
 
 def _at_least(name: str, value: int, low: int) -> None:

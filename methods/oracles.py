@@ -55,9 +55,13 @@ class OracleFull(_Oracle):
     """The expert with ω ~ U(Ω)."""
 
     train_only = False
+    reference_row = 0
+    """A reference row of every table and figure, shown first (``gsd_bench.display``)."""
 
 
 class OracleTrain(_Oracle):
     """The expert with ω ~ U(train intervals)."""
 
     train_only = True
+    reference_row = 1
+    """A reference row, shown after ``oracle-full``."""

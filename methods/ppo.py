@@ -24,6 +24,7 @@ from torch import nn
 
 from gsd_bench.api import BatchedEnv
 from gsd_bench.methods.blocks import adam, mlp, normalise, sample_rows
+from gsd_bench.methods.configs import check_ranges
 
 __all__ = [
     "PPOConfig", "GaussianPolicy", "Rollout", "collect_rollout", "gae", "ppo_update",
@@ -84,6 +85,7 @@ class PPOConfig:
     (a fresh prior z per transition, as the authors' code: the policy starts out ignoring z)."""
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         if self.bc_mixing not in BC_MIXINGS:
             raise ValueError(f"bc_mixing must be one of {', '.join(BC_MIXINGS)}, got {self.bc_mixing!r}")
         if self.bc_warmstart_latent not in WARMSTART_LATENTS:

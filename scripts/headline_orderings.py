@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gsd_bench.leaderboard import build_tables, drop_stale, load_records
+from gsd_bench.leaderboard import build_tables, drop_stale
 from gsd_bench.orderings import seed_values
+from gsd_bench.records import load_records
 from gsd_bench.selections import apply_selections
 from gsd_bench.statistics import improvement_ci, verdict
 
@@ -24,7 +25,8 @@ def main() -> None:
     ap.add_argument("--results", default="leaderboards/records")
     ap.add_argument("--k", type=int, default=10)
     args = ap.parse_args()
-    records = drop_stale(load_records(Path(args.results)), warn=lambda _: None)
+    records, _ = load_records(Path(args.results))
+    records = drop_stale(records, warn=lambda _: None)
     records, _, _ = apply_selections(records, Path(args.results), warn=lambda _: None)
     col = f"test_average_k{args.k}"
     print("| domain | split | tier | configs | pair | seeds | means | P(GSD lower), 95 % CI | verdict |")

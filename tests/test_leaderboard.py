@@ -13,6 +13,7 @@ import pytest
 from gsd_bench import leaderboard as lb
 from gsd_bench.cli import main
 from gsd_bench.io import atomic_write_json
+from gsd_bench.records import load_paper
 
 KS = (10, 20, 30, 40, 50)
 
@@ -58,14 +59,16 @@ def results(tmp_path):
 
 
 def test_mean_and_standard_error():
-    m, se, n = lb.mean_se([0.1, 0.2, 0.3])
+    from gsd_bench.statistics import mean_se
+
+    m, se, n = mean_se([0.1, 0.2, 0.3])
     assert (m, n) == (pytest.approx(0.2), 3)
     assert se == pytest.approx(np.std([0.1, 0.2, 0.3], ddof=1) / math.sqrt(3))
-    assert lb.mean_se([0.7]) == (0.7, None, 1)
+    assert mean_se([0.7]) == (0.7, None, 1)
 
 
 def test_tables_aggregate_order_and_paper(results):
-    tables = lb.build_tables(lb.load_records(results), lb.load_paper())
+    tables = lb.build_tables(lb.load_records(results), load_paper())
     assert [(t.domain, t.split, t.budget) for t in tables] == [
         ("halfcheetah", "extrapolation", "smoke"), ("halfcheetah", "interpolation", "quick")]
     quick = tables[1]
@@ -176,14 +179,13 @@ def test_records_made_with_another_preset_are_left_out_with_a_warning(results, t
 
     current = make_method("ig").planned_config("halfcheetah", "interpolation")
     recs = lb.load_records(results)
-    ig = sorted((r for r in recs if r["method"] == "ig"), key=lambda r: r["seed"])
-    atomic_write_json(Path(ig[0]["_path"]), {**{k: v for k, v in ig[0].items() if k != "_path"}, "config": current})
-    atomic_write_json(Path(ig[1]["_path"]), {**{k: v for k, v in ig[1].items() if k != "_path"},
-                                             "config": {**current, "lambda_i": 0.5}})
+    ig = sorted((r for r in recs if r.method == "ig"), key=lambda r: r.seed)
+    atomic_write_json(ig[0].path, {**ig[0].to_json(), "config": current})
+    atomic_write_json(ig[1].path, {**ig[1].to_json(), "config": {**current, "lambda_i": 0.5}})
     warnings = []
     kept = lb.drop_stale(lb.load_records(results), warn=warnings.append)
     # then only the stale one is left out, and the warning says how to refresh it
-    assert sorted(r["seed"] for r in kept if r["method"] == "ig") == [0, 2]
+    assert sorted(r.seed for r in kept if r.method == "ig") == [0, 2]
     assert len(warnings) == 1 and "seed1.json" in warnings[0] and "gsd-bench sweep --methods ig" in warnings[0]
     lb.write_leaderboards(results, tmp_path / "b", figures=False)
     assert "| `ig` | 2 |" in (tmp_path / "b" / "halfcheetah-interpolation.md").read_text()
@@ -251,3 +253,30 @@ def test_a_record_with_bad_content_is_listed_and_skipped_not_a_crash(tmp_path, d
     md = (tmp_path / "lb" / "halfcheetah-interpolation.md").read_text()
     rows = md.splitlines()
     assert any(r.startswith("| `gsd` |") for r in rows) and not any(r.startswith("| `ig` |") for r in rows)
+
+
+def test_a_domain_declares_which_way_its_extra_metrics_are_better(tmp_path):
+    # given DriveLaneshift records: gsd crashes less but shifts less often than ig
+    out = tmp_path / "records"
+    for seed in range(2):
+        for method, crash, shift in (("gsd", 0.1, 0.6), ("ig", 0.4, 0.9)):
+            rec = make_record(method, seed, 0.2, domain="drivelaneshift")
+            rec["extra_metrics"] = {"crash_rate": crash, "shift_rate": shift, "made_up_rate": shift}
+            write(out, rec)
+    # when the table is built
+    table = lb.build_tables(lb.load_records(out))[0]
+    cols = {c.id: c for c in table.columns}
+    # then the direction of each column is the domain's declaration (undeclared: better high)
+    assert cols["crash_rate"].lower_is_better and not cols["shift_rate"].lower_is_better
+    assert not cols["made_up_rate"].lower_is_better
+    md = lb.markdown_table(table, table.columns, with_paper=False).splitlines()
+    cell = {(line.split("`")[1], c.id): text.strip() for line in md[2:]
+            for c, text in zip(table.columns, line.strip("|").split("|")[2:])}
+    assert cell[("gsd", "crash_rate")] == "**0.100 ± 0.000**" and cell[("ig", "crash_rate")] == "0.400 ± 0.000"
+    assert cell[("ig", "shift_rate")] == "**0.900 ± 0.000**" and cell[("ig", "made_up_rate")].startswith("**")
+
+
+def test_reference_rows_are_the_methods_declared_so():
+    from gsd_bench.display import reference_rank
+
+    assert [reference_rank(m) for m in ("oracle-full", "oracle-train", "gsd", "not-a-method")] == [0, 1, None, None]

@@ -11,7 +11,7 @@ import pytest
 
 from gsd_bench import plots
 from gsd_bench.cli import main
-from gsd_bench.leaderboard import load_paper
+from gsd_bench.records import load_paper
 from gsd_bench.runner import ConfigError, JobSpec, run
 
 # A latent method for the latent figures without the real GSD: latent z behaves as the PointMaze
@@ -182,3 +182,23 @@ def test_offline_figure_keeps_only_the_named_methods(records, tmp_path):
     assert_real_png(path)
     with pytest.raises(ConfigError, match="no records of the methods"):
         plots.plot_tradeoff(records, tmp_path / "none.png", methods=["diffusion"])
+
+
+def test_reference_curves_come_first_dotted_grey_and_dicts_are_validated(records):
+    # given records as dicts (a notebook's): one with a --set option and a broken one
+    recs = plots.as_records(records + [make_record("oracle-full", 0, split="interpolation") | {"overrides": {"x": "1"}}])
+    # then the declared reference rows lead the legend and are drawn dotted grey, in their order
+    methods = plots._methods(recs)
+    assert methods[:2] == ["oracle-full", "oracle-train"] and "oracle-full (x=1)" in methods[2:]
+    style = plots._colors(methods, plots._reference_ranks(recs))
+    assert style["oracle-full"] == {"color": "0.2", "linestyle": ":"}
+    assert style["oracle-train"] == {"color": "0.55", "linestyle": ":"} and style["gsd"]["linestyle"] == "-"
+    with pytest.raises(ValueError, match="normalized_return is not a finite number"):
+        plots.plot_tradeoff(records + [make_record("bc", 0) | {"normalized_return": float("nan")}], Path("x.png"))
+
+
+def test_checkpoint_figure_names_parse_back():
+    assert plots.parse_checkpoint_figure("fig2-pointmaze-extrapolation-ig-condist-seed3") == (
+        "pointmaze", "pointmaze", "extrapolation", "ig-condist", "3")
+    assert plots.parse_checkpoint_figure("latent-halfcheetah-interpolation-gsd-seed0")[0] == "latent"
+    assert plots.parse_checkpoint_figure("recovery-quick") is None

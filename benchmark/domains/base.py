@@ -11,6 +11,26 @@ from gsd_bench.api import BatchedEnv, Behaviors, Budget
 from gsd_bench.types import Rollout
 
 
+@dataclass(frozen=True)
+class ExtraMetric:
+    """How tables read one of a domain's ``extra_metrics``."""
+
+    name: str
+    """The key ``extra_metrics`` returns, e.g. ``crash_rate``."""
+    lower_is_better: bool = False
+    """Direction of the best (bold) mean: failures counted (crash rate) are better low."""
+    label: str = ""
+    """Column header (default: the name with spaces for underscores)."""
+    decimals: int | None = None
+    """Decimals shown (default: three, or two significant digits below 0.01)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"ExtraMetric name must be a non-empty string, got {self.name!r}")
+        if self.decimals is not None and not 0 <= self.decimals <= 12:
+            raise ValueError(f"ExtraMetric {self.name!r}: decimals must be in 0..12, got {self.decimals}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class DomainSpec:
     """A benchmark domain. A new domain is one module defining a ``DomainSpec`` plus one line in
@@ -48,6 +68,9 @@ class DomainSpec:
     """Documented decisions (task return, factor definition) shown by ``gsd-bench list``."""
     extra_metrics: Callable[[Rollout], Mapping[str, float]] | None = field(default=None)
     """Optional domain-specific metrics over the pool (e.g. success rate)."""
+    extra_metric_info: tuple[ExtraMetric, ...] = ()
+    """How tables read ``extra_metrics``' outputs (direction, header, decimals); a metric not
+    listed is a rate that is better high, shown with three decimals."""
 
     def normalize_return(self, returns: np.ndarray) -> np.ndarray:
         lo, hi = self.return_range

@@ -95,7 +95,7 @@ from __future__ import annotations
 import numpy as np
 
 from gsd_bench.api import Budget
-from gsd_bench.domains.base import DomainSpec
+from gsd_bench.domains.base import DomainSpec, ExtraMetric
 from gsd_bench.types import Rollout
 
 # --- highway-env 1.12.1 constants -------------------------------------------------------------
@@ -556,6 +556,10 @@ SPEC = DomainSpec(
     make_expert=lambda omega, seed: DriveLaneshiftExpert(omega),
     measure_factor=measure_factor,
     extra_metrics=extra_metrics,
+    extra_metric_info=(ExtraMetric("crash_rate", lower_is_better=True),
+                       ExtraMetric("left_lane_at_end_rate"),
+                       ExtraMetric("offroad_rate", lower_is_better=True),
+                       ExtraMetric("shift_rate")),
     notes=(
         "highway-env 1.12.1 kinematics re-implemented batched; return = Eq. 6 with the speed term "
         "read as 1 − clip(|v − 30|/5, 0, 1), normalised over [0, 175]; ω = bumper gap (Δx − 5 m) "

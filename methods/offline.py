@@ -60,6 +60,8 @@ class OfflineConfig:
     """Gradient steps between validation checks (early stopping)."""
     grad_clip: float | None = None
     """Gradient-norm clip; None = no clip."""
+    early_stopping: bool = True
+    """Keep the weights of least validation loss (the paper); false keeps the last weights."""
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -121,6 +123,7 @@ class OfflineMethod:
     ``extra_tensors``, ``pool_state``)."""
 
     Config: ClassVar[type] = OfflineConfig
+    legacy_config: ClassVar[dict[str, Any]] = {"early_stopping": True}
     GRAD_STEPS: ClassVar[dict[str, int]] = {"smoke": 200, "quick": 3000, "paper": 10000}
     optimizer: ClassVar[str] = "adamw"
 
@@ -228,8 +231,11 @@ class OfflineMethod:
                 if v < best:
                     best, best_step = v, step
                     best_state = {k: t.detach().clone() for k, t in self.eval_nets().state_dict().items()}
-        if best_state is not None:
+        if best_state is not None and self.cfg.early_stopping:
             self.eval_nets().load_state_dict(best_state)
+        elif val is not None:
+            best, best_step = self.validation_loss(*val), steps
+        # the kept weights: their step and validation loss
         self._diagnostics = {"train_loss_final": last, "validation_loss": float(best) if val is not None else float("nan"),
                              "best_step": float(best_step), "grad_steps": float(steps)}
 

@@ -78,7 +78,7 @@ def test_oracle_figures(tmp_path, split):
         (["evaluate", "--method", "bc", "--split", "sideways"], "invalid choice: 'sideways'"),
         (["evaluate", "--method", "bc", "--budget", "huge"], "invalid choice: 'huge'"),
         (["evaluate", "--method", "bc", "--set", "nokey", "--budget", "smoke"], "key=value"),
-        (["evaluate", "--method", "bc", "--set", "wings=2", "--budget", "smoke"], "valid: hidden"),
+        (["evaluate", "--method", "bc", "--set", "wings=2", "--budget", "smoke"], "valid keys: hidden"),
         (["evaluate", "--method", "oracle-full", "--set", "a=1"], "takes no --set options"),
         (["evaluate", "--method", "nomodule.x:Y", "--budget", "smoke"], "cannot import"),
     ],

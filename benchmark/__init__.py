@@ -16,6 +16,15 @@ __version__ = "0.1.0"
 __all__ = ["evaluate", "load_records"]
 
 
+def _register() -> None:
+    from gsd_bench.registration import register_envs
+
+    register_envs()
+
+
+_register()  # Gymnasium ids (data only; see gsd_bench.registration)
+
+
 def evaluate(method: Any, *, domain: str = "pointmaze", split: str = "extrapolation", seed: int = 0,
              budget: str = "quick", out: str | Path = "results", overrides: dict[str, str] | None = None,
              progress: bool = False) -> dict[str, Any]:

@@ -1,7 +1,8 @@
 """Gymnasium registration of every domain under ``gsd_bench/<Name>-v0``.
 
-``register_envs()`` is explicit and idempotent. Importing this module calls it, which is what
-Gymnasium's ``"module:env_id"`` convention relies on::
+Importing ``gsd_bench`` registers the ids (``gsd_bench.registration``, from data: no simulator is
+imported); importing this module does too, which is what Gymnasium's ``"module:env_id"``
+convention relies on::
 
     gymnasium.make("gsd_bench.envs:gsd_bench/PointMaze-v0")
     gymnasium.make_vec("gsd_bench.envs:gsd_bench/PointMaze-v0", num_envs=64,
@@ -21,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from gsd_bench.domains import domain_ids, get_domain
+from gsd_bench.domains import get_domain
 
 
 def _spaces(domain: str) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -99,24 +100,6 @@ class DomainVectorEnv(VectorEnv):
         return obs, np.asarray(reward, dtype=np.float64), np.zeros(n, bool), truncated, dict(info)
 
 
-def register_envs() -> list[str]:
-    """Register every domain with Gymnasium (idempotent); returns the registered ids."""
-    ids = []
-    for d in domain_ids():
-        try:
-            spec = get_domain(d)
-        except ImportError:  # optional simulator not installed
-            continue
-        if spec.gym_id not in gym.registry:
-            gym.register(
-                id=spec.gym_id,
-                entry_point="gsd_bench.envs:DomainEnv",
-                vector_entry_point="gsd_bench.envs:DomainVectorEnv",
-                max_episode_steps=spec.horizon,
-                kwargs={"domain": d},
-            )
-        ids.append(spec.gym_id)
-    return ids
-
+from gsd_bench.registration import register_envs  # noqa: E402  (the ids as data; re-exported)
 
 register_envs()

@@ -11,7 +11,18 @@ DOMAINS: dict[str, str] = {
     "pointmaze": "gsd_bench.domains.pointmaze:SPEC",
     "halfcheetah": "gsd_bench.domains.halfcheetah:SPEC",
     "drivelaneshift": "gsd_bench.domains.drivelaneshift:SPEC",
+    "fetchpickplace": "gsd_bench.domains.fetchpickplace:SPEC",
 }
+
+
+GYM_IDS: dict[str, tuple[str, int]] = {
+    "pointmaze": ("gsd_bench/PointMaze-v0", 25),
+    "halfcheetah": ("gsd_bench/HalfCheetah-v0", 1000),
+    "drivelaneshift": ("gsd_bench/DriveLaneshift-v0", 50),
+    "fetchpickplace": ("gsd_bench/FetchPickPlace-v0", 100),
+}
+"""Each domain's Gymnasium id and horizon, as data: registering the ids imports no simulator (a
+test checks these against the domains' specs)."""
 
 
 class UnknownDomainError(KeyError):

@@ -134,8 +134,17 @@ def method_config(method: Any) -> dict:
 def method_diagnostics(method: Any) -> dict:
     """Training diagnostics a method reports (optional hook ``diagnostics() -> dict[str, float]``),
     e.g. the decoder's log-likelihood gain over the prior; ``{}`` if it reports none."""
+    import math
+
     fn = getattr(method, "diagnostics", None)
-    return dict(fn()) if callable(fn) else {}
+    if not callable(fn):
+        return {}
+    out = fn()
+    if not isinstance(out, dict):
+        raise TypeError(f"{type(method).__name__}.diagnostics() must return a dict, got {type(out).__name__}")
+    # a diagnostic that is not a finite number is recorded as null (records are standard JSON)
+    return {str(k): (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                     else None if isinstance(v, (int, float)) else v) for k, v in out.items()}
 
 
 def planned_config(method: Any, domain_id: str, split: str) -> dict | None:

@@ -41,8 +41,14 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+def atomic_write_json(path: Path, obj: Any, *, strict: bool = False) -> None:
+    """Write ``obj`` as JSON, atomically. ``strict``: standard JSON only — a NaN or infinity
+    anywhere raises ``ValueError`` naming the file instead of writing a non-standard file."""
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=not strict)
+    except ValueError as exc:
+        raise ValueError(f"refusing to write {path}: it would hold a non-finite number ({exc})") from exc
+    atomic_write_bytes(path, (text + "\n").encode())
 
 
 def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:

@@ -184,7 +184,11 @@ def run(
     if callable(set_context):
         set_context(RunContext(checkpoint_dir=ckpt, resume=resume, tensorboard_dir=tensorboard_dir, progress=progress))
     t0 = time.perf_counter()
-    method.fit(task, train_demos, budget=budget, seed=job.seed)
+    try:
+        method.fit(task, train_demos, budget=budget, seed=job.seed)
+    except SystemExit as exc:  # a plug-in must not end the process silently with no record
+        raise RuntimeError(f"method {job.method!r} called sys.exit({exc.code!r}) during fit(); no record "
+                           f"was written") from exc
     fit_time = time.perf_counter() - t0
     saved = _save_model(method, job, ckpt)
     return _score_and_write(job, spec, budget, method, out, fit_time, saved, command)
@@ -297,5 +301,5 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
     }
     if rescore_of is not None:
         record["rescore_of"] = rescore_of
-    atomic_write_json(path or job.record_path(out), record)
+    atomic_write_json(path or job.record_path(out), record, strict=True)
     return record

@@ -138,8 +138,34 @@ BAD_PLUGIN = textwrap.dedent(
     class NaNActions(WrongShape):
         def behaviors(self, n, *, seed):
             return _B(n, "nan")
+
+    class ExitsInFit(WrongShape):
+        def fit(self, task, demos, *, budget, seed):
+            raise SystemExit(0)
+
+    class NaNConfig(WrongShape):
+        def behaviors(self, n, *, seed):
+            return _B(n, "ok")
+        def config(self):
+            return {"lr": float("nan")}
     """
 )
+
+
+@pytest.mark.parametrize("cls, needle", [("ExitsInFit", "called sys.exit(0) during fit()"),
+                                         ("NaNConfig", "non-finite number")])
+def test_a_plugin_that_exits_or_reports_nan_fails_loudly_with_no_record(tmp_path, monkeypatch, capsys, cls, needle):
+    (tmp_path / "badplug.py").write_text(BAD_PLUGIN.replace('return np.full((self.n, 2), np.nan)',
+                                                            'return np.zeros((self.n, 2)) if self.kind == "ok" '
+                                                            'else np.full((self.n, 2), np.nan)'))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("GSD_BENCH_LOG_DIR", str(tmp_path / "logs"))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--method", f"badplug:{cls}", "--budget", "smoke", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    assert not any(out.rglob("*.json"))
+    sys.modules.pop("badplug", None)
 
 
 @pytest.mark.parametrize("cls, needle", [("WrongShape", "shape (100, 3), expected (100, 2)"), ("NaNActions", "NaN")])

@@ -53,10 +53,11 @@ def load_records(results: Path, *, warn: Callable[[str], None] | None = None) ->
 
 def drop_stale(records: list[RunRecord], *, warn: Callable[[str], None] | None = None) -> list[RunRecord]:
     """Leave out records whose stored config differs from the one their method would use now
-    (``gsd_bench.sweep.is_stale``, e.g. made before a preset changed): a table describes today's
-    presets. Each one left out is reported through ``warn`` with the command that refreshes it."""
+    (``gsd_bench.sweep.check_stale``, e.g. made before a preset changed): a table describes today's
+    presets. Each one left out is reported through ``warn`` with the command that refreshes it;
+    a record that cannot be checked (its method does not load, say) is kept and reported why."""
     from gsd_bench.runner import JobSpec
-    from gsd_bench.sweep import is_stale
+    from gsd_bench.sweep import Staleness, check_stale
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     kept = []
@@ -67,7 +68,10 @@ def drop_stale(records: list[RunRecord], *, warn: Callable[[str], None] | None =
         except (TypeError, ValueError):
             kept.append(rec)
             continue
-        if is_stale(job, rec):
+        check = check_stale(job, rec)
+        if check.staleness is Staleness.UNKNOWN:
+            warn(f"cannot tell whether {rec.path} is stale ({check.reason}); kept it")
+        if check.stale:
             warn(f"leaving out {rec.path}: made with another config than {job.method}'s current preset "
                  f"for {job.domain}/{job.split} (refresh it: gsd-bench sweep --methods {job.method} "
                  f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "

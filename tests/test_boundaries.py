@@ -17,7 +17,7 @@ OWN_NAMES = ("domains", "experts", "data")
 DEFAULTS = {
     ("__init__.py", "pointmaze"): "gsd_bench.evaluate's default domain, the same as the CLI's",
     ("cli.py", "pointmaze"): "`gsd-bench evaluate --domain` default",
-    ("sweep.py", "pointmaze"): "`gsd-bench sweep --domains` default",
+    ("sweep/cli.py", "pointmaze"): "`gsd-bench sweep --domains` default",
     ("tune.py", "pointmaze"): "`gsd-bench tune --domains` default",
     **{("plots.py", m): "`gsd-bench plot offline --methods` default: the methods of paper Fig. 12"
        for m in ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")},

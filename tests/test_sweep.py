@@ -373,3 +373,22 @@ def test_a_state_that_cannot_be_resumed_is_set_aside_and_the_job_restarts(tmp_pa
     assert len(aside) == 1 and (aside[0] / "train_state.pt").read_bytes() == bad
     again = json.loads(job.record_path(tmp_path).read_text())
     assert again["recovery_error"] == straight["recovery_error"] and again["diagnostics"] == straight["diagnostics"]
+
+
+def test_a_record_whose_method_cannot_load_is_reported_not_silently_current(tmp_path):
+    # given a record of a method that no longer imports
+    from gsd_bench import sweep as sw
+    from gsd_bench.runner import JobSpec
+
+    job = JobSpec(method="no_such_pkg.mod:Gone", seed=0, budget="smoke")
+    # then its staleness is unknown, with the method and the error named
+    check = sw.check_stale(job, {"config": {"lr": 1.0}})
+    assert check.staleness is sw.Staleness.UNKNOWN and "no_such_pkg.mod:Gone" in check.reason
+    assert "PluginError" in check.reason
+    # and is_stale warns and counts it as current, as before
+    warnings = []
+    assert not sw.is_stale(job, {"config": {"lr": 1.0}}, warn=warnings.append)
+    assert len(warnings) == 1 and "no_such_pkg.mod:Gone" in warnings[0]
+    # while a method that cannot say its config beforehand stays plainly current, without a warning
+    oracle = JobSpec(method="oracle-train", seed=0, budget="smoke")
+    assert sw.check_stale(oracle, {"config": {"anything": 1}}).staleness is sw.Staleness.CURRENT

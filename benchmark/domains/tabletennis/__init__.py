@@ -1,0 +1,104 @@
+"""TableTennis: an upside-down 7-DoF arm returns launched balls with strokes from push to lob
+(paper §6.3, App. E).
+
+The paper's setup rebuilt in PyBullet (``env.py``; ball flight in ``ball.py``), with a scripted
+stroke family in place of the paper's human demonstrations, which are not public (``expert.py``).
+Decisions and measured figures: docs/tabletennis.md.
+
+Protocol:
+
+- horizon 200 policy steps (2 s at 100 Hz), never terminates; stochastic (launch noise and ball
+  observation noise): 5 episodes per behaviour.
+- observation (10): 7 joint positions + the ball position with N(0, 0.005²) noise; action (7):
+  joint displacements in [−0.1, 0.1] rad.
+- task reward: 1 at the step a successful return is confirmed (``success.py``: the long-axis
+  velocity reverses, then for 0.5 s the ball stays above the table plane, within 10 cm beyond the
+  long sides and the far end, moving away); return range [0, 1].
+- factor ω: the return's maximum ball height (m above the floor; the table top is at 0.76),
+  from the true ball track ``info["ball_pos"]``; no return scores 0.76. Ω = [1.2, 1.9]: the
+  range the expert reaches reliably (a flat push peaks ≈ 1.2, a lob ≈ 2.0).
+- ``extra_metrics``: per episode, ``success_rate`` (successful returns / copies) and
+  ``knn_entropy`` (k-NN entropy, K = 50, of up to 100 successful returns' heights); the
+  evaluator averages them over the 5 episodes. ``metrics.latent_metrics`` is App. E.2's exact
+  latent-level form (≥ 3 of 5 trials) for per-trial outcomes.
+- expert: commanded with an apex height; ``demo_omegas`` maps a wanted height to the command
+  through the measured calibration ``CALIBRATION``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gsd_bench.api import Budget
+from gsd_bench.domains.base import DomainSpec, ExtraMetric
+from gsd_bench.domains.tabletennis.env import ACT_DIM, HORIZON, MAX_DISPLACEMENT, OBS_DIM, TableTennisEnv
+from gsd_bench.domains.tabletennis.expert import TableTennisExpert
+from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics
+from gsd_bench.domains.tabletennis.success import return_height, return_index, successful
+from gsd_bench.types import Rollout
+
+FACTOR_RANGE = (1.2, 1.9)
+RETURN_RANGE = (0.0, 1.0)
+EPISODES = 5
+CALIBRATION = (
+    (1.15, 1.25, 1.35, 1.45, 1.55, 1.65, 1.75, 1.85, 1.95, 2.05, 2.15),
+    (1.151, 1.249, 1.328, 1.434, 1.46, 1.571, 1.614, 1.709, 1.797, 1.948, 1.999),
+)
+"""(commanded apex, median measured return height) of the expert, 8 launches each
+(scripts/bench_tabletennis.py --calibrate re-measures it)."""
+
+
+def command_for(omega: np.ndarray) -> np.ndarray:
+    """The expert command whose measured return height is ω (piecewise-linear in the calibration)."""
+    cmd, measured = CALIBRATION
+    return np.interp(np.asarray(omega, dtype=np.float64), measured, cmd)
+
+
+def measure_factor(rollout: Rollout) -> np.ndarray:
+    """The return's maximum ball height per episode (m)."""
+    return return_height(rollout.info["ball_pos"])
+
+
+def extra_metrics(rollout: Rollout) -> dict[str, float]:
+    track = rollout.info["ball_pos"]
+    ok = successful(track)
+    return {"success_rate": float(ok.mean()), "knn_entropy": entropy_of(return_height(track)[ok])}
+
+
+SPEC = DomainSpec(
+    id="tabletennis",
+    gym_id="gsd_bench/TableTennis-v0",
+    factor_name="max ball height of the return (m)",
+    factor_range=FACTOR_RANGE,
+    horizon=HORIZON,
+    return_range=RETURN_RANGE,
+    episodes_per_behavior=EPISODES,
+    obs_dim=OBS_DIM,
+    act_dim=ACT_DIM,
+    action_low=np.full(ACT_DIM, -MAX_DISPLACEMENT, dtype=np.float32),
+    action_high=np.full(ACT_DIM, MAX_DISPLACEMENT, dtype=np.float32),
+    budgets={
+        "smoke": Budget(tier="smoke", env_steps=2_000, pool_size=50),
+        "quick": Budget(tier="quick", env_steps=1_000_000, pool_size=200),
+        "paper": Budget(tier="paper", env_steps=10_000_000, pool_size=200),
+    },
+    make_env=TableTennisEnv,
+    make_expert=lambda omega, seed: TableTennisExpert(omega, seed),
+    measure_factor=measure_factor,
+    demo_omegas=command_for,
+    extra_metrics=extra_metrics,
+    extra_metric_info=(
+        ExtraMetric("success_rate", lower_is_better=False, label="success rate"),
+        ExtraMetric("knn_entropy", lower_is_better=False, label="k-NN entropy", decimals=2),
+    ),
+    notes=(
+        "PyBullet: regulation table, 40 mm 2.7 g ball with drag (Cd 0.4), launcher with noise, KUKA iiwa "
+        "upside down with a paddle (no WAM in pybullet_data); 100 Hz, 200 steps; obs 7 joints + noisy ball; "
+        "action joint displacements; reward 1 per successful return (App. E.2); omega = max ball height of "
+        "the return; expert = scripted mirror-law strokes from push to lob (the paper's human demos are "
+        "not public)"
+    ),
+)
+
+__all__ = ["SPEC", "FACTOR_RANGE", "TableTennisEnv", "TableTennisExpert", "command_for", "measure_factor",
+           "latent_metrics", "return_index", "successful", "return_height"]

@@ -1,0 +1,96 @@
+"""One job run in the calling process (``execute``), and the local worker process that runs the
+jobs its driver sends it (``worker_main``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from gsd_bench.sweep.attempt import Attempt, Status
+from gsd_bench.sweep.grid import evaluate_command, job_label
+from gsd_bench.sweep.jobs import is_finished, job_lock, set_aside, show, write_running
+
+
+def _limit_threads(threads: int) -> None:
+    # GSD_BENCH_SIM_THREADS: a simulator's thread pool (HalfCheetah) gets the job's CPUs too, so
+    # N workers on N cores do not each start one thread per core
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "GSD_BENCH_SIM_THREADS"):
+        os.environ[var] = str(threads)
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int, threads: int = 1,
+            return_record: bool = False, force: bool = False) -> Attempt:
+    """Run one job in the calling process and report what happened (never raises for a job's fault).
+
+    This is what a local worker process or a Ray task runs. It takes the job's lock, re-checks that
+    the job is still unfinished, marks the attempt as running and calls ``runner.run``.
+    """
+    from gsd_bench.api import ResumeError
+    from gsd_bench.runner import JobSpec
+    from gsd_bench.runner import run as run_job
+
+    _limit_threads(threads)
+    job, out_dir = JobSpec(**job_fields), Path(out)
+    t0 = time.perf_counter()
+    with job_lock(job, out_dir) as locked:
+        if not locked:
+            return Attempt(status=Status.BUSY)
+        if is_finished(job, out_dir) and not force:
+            return Attempt(status=Status.SKIPPED)
+        write_running(job, out_dir, attempt=attempt, resume=resume)
+        try:
+            try:
+                record = run_job(job, out_dir, resume=resume, progress=False, command=evaluate_command(job))
+            except ResumeError as exc:  # keep the state that cannot be resumed, start over once
+                aside = set_aside(job.checkpoint_dir(out_dir))
+                print(f"note: {job_label(job)}: {exc}; moved the checkpoint to {show(aside)} and starting from scratch",
+                      file=sys.stderr)
+                record = run_job(job, out_dir, resume=False, progress=False, command=evaluate_command(job))
+        except BaseException as exc:  # a job's fault, even SystemExit from its code, is reported
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            return Attempt.failed(f"{type(exc).__name__}: {exc}", wall_time_s=time.perf_counter() - t0,
+                                  traceback=traceback.format_exc(), host=socket.gethostname())
+    return Attempt(status=Status.DONE, wall_time_s=time.perf_counter() - t0, host=socket.gethostname(),
+                   record=record if return_record else None)
+
+
+def _die_with_parent() -> None:
+    """On Linux, have the kernel SIGKILL this worker when the sweep process dies, however it dies
+    (SIGTERM, SIGKILL, a crash): an orphaned worker would otherwise finish its job and write a
+    record after its sweep was stopped — e.g. after the user changed the code and started anew.
+    The killed job's checkpoint stays, so the next sweep resumes it."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: the old behaviour
+        return
+    if os.getppid() == 1:  # the sweep died before prctl took effect
+        os._exit(1)
+
+
+def worker_main(conn, threads: int) -> None:
+    """A local worker: run the jobs sent over ``conn`` one at a time until told to stop.
+
+    Each message is ``execute``'s keyword arguments; each answer is ``Attempt.to_wire()``."""
+    _die_with_parent()
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        conn.send(execute(**msg, threads=threads).to_wire())

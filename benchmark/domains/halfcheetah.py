@@ -40,7 +40,6 @@ Protocol (README "Domains"):
 
 from __future__ import annotations
 
-import os
 from importlib import resources
 
 import mujoco
@@ -49,6 +48,7 @@ import numpy as np
 
 from gsd_bench.api import Budget
 from gsd_bench.domains.base import DomainSpec
+from gsd_bench.domains.batching import default_threads
 from gsd_bench.types import Rollout
 
 FRAME_SKIP = 5
@@ -73,14 +73,6 @@ def load_model() -> mujoco.MjModel:
 
 MIN_COPIES_PER_THREAD = 8
 """Fewer copies than this per thread step on one thread (the pool's hand-off costs more than it saves)."""
-
-
-def default_threads() -> int:
-    """Simulator threads: the CPUs this process may use, overridable by ``GSD_BENCH_SIM_THREADS``."""
-    env = os.environ.get("GSD_BENCH_SIM_THREADS")
-    if env:
-        return max(1, int(env))
-    return max(1, len(os.sched_getaffinity(0)))
 
 
 class HalfCheetahEnv:

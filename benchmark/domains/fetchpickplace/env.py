@@ -39,13 +39,13 @@ Reward per step −|x_block − x_target| after the step, x_target = the block's
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from functools import cache
 
 import mujoco
 import numpy as np
 
+from gsd_bench.domains.batching import checked_actions, default_threads
 from gsd_bench.domains.fetchpickplace.model import load_model
 from gsd_bench.domains.fetchpickplace.stats import OBS_CLIP, OBS_MEAN, OBS_SCALE
 
@@ -72,14 +72,6 @@ INITIAL_QPOS = {
 }
 MIN_COPIES_PER_THREAD = 4
 """Fewer copies than this per thread are stepped on the calling thread (hand-off costs more)."""
-
-
-def default_threads() -> int:
-    """Simulator threads: the CPUs this process may use, overridable by ``GSD_BENCH_SIM_THREADS``."""
-    env = os.environ.get("GSD_BENCH_SIM_THREADS")
-    if env:
-        return max(1, int(env))
-    return max(1, len(os.sched_getaffinity(0)))
 
 
 class _Ids:
@@ -252,12 +244,7 @@ class FetchPickPlaceEnv:
         return self._observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, ACT_DIM):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {ACT_DIM}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions contain NaN or inf")
-        a = np.clip(a, -1.0, 1.0)
+        a = np.clip(checked_actions(actions, self.num_envs, ACT_DIM), -1.0, 1.0)
         a = a * ACTION_SCALE
         # gymnasium-robotics' _set_action, ctrl_set_action and mocap_set_action, batched (same ops).
         self._ctrl[:] = self.qpos[:, self._ids.actuator_qpos] + a[:, 3:4]

@@ -30,6 +30,12 @@ PADDLE_RESTITUTION = 0.78
 BALL_RESTITUTION = 1.0
 """Bullet multiplies the two bodies' restitutions: ball-table 0.9, ball-paddle 0.78."""
 
+BOUNCE_FRICTION = 0.1
+"""Ball-table Coulomb friction (Bullet multiplies the table's 0.1 by the ball's 1.0): a bounce
+takes μ (1 + e) |v_z| off the sliding speed (at most 2/7 of it, when the ball starts rolling) —
+≈ 0.46 m/s off the launcher's ball, which the frictionless bounce missed (the hit came ≈ 30 ms
+late)."""
+
 PHYSICS_DT = 0.002
 SUBSTEPS = 5
 CONTROL_DT = PHYSICS_DT * SUBSTEPS
@@ -62,6 +68,9 @@ def flight(
         if bounce:
             hit = ((p[:, 2] < TABLE_Z + BALL_RADIUS) & (v[:, 2] < 0)
                    & (np.abs(p[:, 0]) <= TABLE_LENGTH / 2) & (np.abs(p[:, 1]) <= TABLE_WIDTH / 2))
+            slide = np.linalg.norm(v[hit, :2], axis=1, keepdims=True)
+            dv = np.minimum(BOUNCE_FRICTION * (1 + TABLE_RESTITUTION) * np.abs(v[hit, 2:]), 2 / 7 * slide)
+            v[hit, :2] -= dv * v[hit, :2] / np.maximum(slide, 1e-9)
             v[hit, 2] *= -TABLE_RESTITUTION
             p[hit, 2] = 2 * (TABLE_Z + BALL_RADIUS) - p[hit, 2]
         ps.append(p.copy())

@@ -208,12 +208,15 @@ class TableTennisEnv:
         if not np.all(np.isfinite(a)):
             raise ValueError("actions contain NaN or inf")
         a = np.clip(a, -MAX_DISPLACEMENT, MAX_DISPLACEMENT)
-        target, velocity = self._q + a, a / CONTROL_DT  # the displacement's rate as velocity feed-forward
-        for i, c, arm, ball, off in self._copies():
-            c.setJointMotorControlArray(arm, ARM_JOINTS, pb.POSITION_CONTROL, targetPositions=target[i].tolist(),
-                                        targetVelocities=velocity[i].tolist(), forces=[MOTOR_FORCE] * 7,
-                                        positionGains=[MOTOR_GAIN] * 7, velocityGains=[1.0] * 7)
-        for _ in range(SUBSTEPS):
+        velocity = (a / CONTROL_DT).tolist()  # the displacement's rate as velocity feed-forward
+        for k in range(SUBSTEPS):
+            # the target moves along the displacement substep by substep: a target fixed for the
+            # whole step fights the feed-forward, and the paddle's speed saw-tooths by ±30 %
+            target = self._q + a * ((k + 1) / SUBSTEPS)
+            for i, c, arm, ball, off in self._copies():
+                c.setJointMotorControlArray(arm, ARM_JOINTS, pb.POSITION_CONTROL, targetPositions=target[i].tolist(),
+                                            targetVelocities=velocity[i], forces=[MOTOR_FORCE] * 7,
+                                            positionGains=[MOTOR_GAIN] * 7, velocityGains=[1.0] * 7)
             if self.drag:
                 for i, c, arm, ball, off in self._copies():
                     v = np.asarray(c.getBaseVelocity(ball)[0])

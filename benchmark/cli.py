@@ -134,7 +134,13 @@ def cmd_train_expert(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gsd-bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="gsd-bench", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  gsd-bench list\n  gsd-bench evaluate --method gsd --domain pointmaze\n"
+               "  gsd-bench sweep --methods gsd,ig --domains pointmaze --seeds 0-4 --out results\n"
+               "  gsd-bench leaderboard --results results --out leaderboards\n\n"
+               "exit codes: 0 success, 2 bad input (nothing written), 130 interrupted, 1 other failures "
+               "(traceback in a crash log; see README)")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("list", help="domains and methods (plug-ins included)")
@@ -146,7 +152,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--check", action="store_true", help="regenerate into a temp dir and verify bit-identity")
     s.set_defaults(func=cmd_generate_demos)
 
-    s = sub.add_parser("evaluate", help="train (if the method learns), evaluate, write one record")
+    s = sub.add_parser("evaluate", help="train (if the method learns), evaluate, write one record",
+                       description="Train a method (if it learns) on one domain and split, sample a pool of "
+                                   "behaviours, score the protocol's metrics and write one run record.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n  gsd-bench evaluate --method gsd\n"
+                              "  gsd-bench evaluate --method bc --domain drivelaneshift --split interpolation "
+                              "--seed 3 --set lr=3e-4\n"
+                              "  gsd-bench evaluate --checkpoint results/pointmaze/extrapolation/bc/seed0.ckpt")
     s.add_argument("--method", help="registered name or package.module:ClassName")
     s.add_argument("--domain", default="pointmaze", choices=domain_ids())
     s.add_argument("--split", default="extrapolation", choices=list(SPLITS))

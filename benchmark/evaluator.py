@@ -34,7 +34,7 @@ def rollout_pool(
 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Roll out n behaviours E times; returns (factor (N,), normalised return (N,), extras)."""
     env = spec.make_env(n, seed)
-    factors, returns, extras = [], [], []
+    factors, returns, extras, rollouts = [], [], [], []
     for s in episode_seeds(seed, spec.episodes_per_behavior):
         ro = collect(
             env, behaviors, horizon=spec.horizon, act_dim=spec.act_dim,
@@ -44,7 +44,11 @@ def rollout_pool(
         returns.append(spec.normalize_return(ro.returns))
         if spec.extra_metrics is not None:
             extras.append(dict(spec.extra_metrics(ro)))
+        if spec.pool_metrics is not None:
+            rollouts.append(ro)
     extra = {k: float(np.mean([e[k] for e in extras])) for k in (extras[0] if extras else {})}
+    if spec.pool_metrics is not None:
+        extra.update({k: float(v) for k, v in spec.pool_metrics(rollouts).items()})
     return np.mean(factors, axis=0), np.mean(returns, axis=0), extra
 
 

@@ -616,7 +616,10 @@ def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = Non
 def add_parser(subparsers) -> None:
     s = subparsers.add_parser("leaderboard", help="Markdown + CSV tables (and figures) from run records",
                               description="Build leaderboards/<domain>-<split>.md/.csv, figures and an index "
-                                          "from the run records under --results.")
+                                          "from the run records under --results.",
+                              formatter_class=argparse.RawDescriptionHelpFormatter,
+                              epilog="example:\n  gsd-bench leaderboard --results leaderboards/records "
+                                     "--out leaderboards")
     s.add_argument("--results", default="results", help="records folder (default: results)")
     s.add_argument("--out", default="leaderboards", help="output folder (default: leaderboards)")
     s.add_argument("--paper-csv", help="the paper's numbers (default: the copy shipped in the package)")

@@ -167,22 +167,26 @@ def load_selection(path: Path) -> list[dict[str, Any]]:
 
 def add_parser(subparsers) -> None:
     from gsd_bench.api import TIERS
+    from gsd_bench.sweep.grid import number_arg
 
     s = subparsers.add_parser(
         "tune", help="run each method's preset sweep lists and select one config per rule (paper App. C.3)",
         description="Expand each method's sweep lists from its domain preset into a grid, sweep every point "
                     "into <out>/<point>/ (resumable), and select one config per (method, domain, split) by "
-                    "each rule: 'train' (never looks at the test intervals) and 'paper' (App. C.3: test split).")
+                    "each rule: 'train' (never looks at the test intervals) and 'paper' (App. C.3: test split).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  gsd-bench tune --methods gsd,ig --domains pointmaze --splits extrapolation "
+               "--seeds 0-4 --out results/tuning")
     s.add_argument("--methods", required=True, help="comma-separated method names")
     s.add_argument("--domains", default="pointmaze", help="comma-separated domains (default: pointmaze)")
     s.add_argument("--splits", default="interpolation,extrapolation", help="comma-separated splits (default: both)")
     s.add_argument("--seeds", default="0-4", help="seeds, e.g. 0-4 (default: 0-4, as the paper)")
     s.add_argument("--budget", default="quick", choices=TIERS, help="budget tier (default: quick)")
     s.add_argument("--out", default="results/tuning", help="tuning folder (default: results/tuning)")
-    s.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
+    s.add_argument("--workers", type=number_arg(int, 1, high=4096), help="local worker processes (default: CPU count)")
     s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
     s.add_argument("--address", help="Ray cluster address")
-    s.add_argument("--retries", type=int, default=1, help="retries of a failed job (default: 1)")
+    s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1, help="retries of a failed job (default: 1)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")

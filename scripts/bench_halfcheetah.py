@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from gsd_bench.domains.halfcheetah import FRAME_SKIP, HORIZON, SPEC, HalfCheetahEnv, default_threads, load_model
-from gsd_bench.experts.halfcheetah import VelocityExpert
+from gsd_bench.domains.halfcheetah.expert import VelocityExpert
 from gsd_bench.rollout import collect
 
 

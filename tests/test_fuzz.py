@@ -187,3 +187,14 @@ def test_the_validation_layer_refuses_or_accepts_only_sane_values(method, key, v
                 assert math.isfinite(x), (k, v)
     widths = cfg.get("hidden", ())
     assert all(1 <= w <= 4096 for w in (widths if isinstance(widths, (tuple, list)) else (widths,)))
+
+
+@FAST
+@given(option=st.sampled_from(["--workers", "--retries", "--timeout", "--cpus-per-job", "--gpus-per-job"]),
+       value=st.one_of(BAD_NUMBERS.filter(lambda v: v not in ("0", "1e30", "-0.0", "99999999999999999999", "1_0")), st.integers(max_value=-1).map(str)))
+def test_bad_sweep_options_are_refused_before_any_job(tmp_path_factory, capsys, option, value):
+    out = tmp_path_factory.mktemp("out")
+    code, err = run_cli(["sweep", "--methods", "bc", "--budget", "smoke", "--seeds", "0", f"{option}={value}",
+                         "--out", str(out), "--no-progress"], capsys)
+    assert code == 2 and "Traceback" not in err and option in err, (code, err)
+    assert snapshot(out) == {}

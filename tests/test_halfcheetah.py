@@ -21,7 +21,7 @@ import torch
 
 from gsd_bench import demos
 from gsd_bench.domains.halfcheetah import DT, HORIZON, SPEC, HalfCheetahEnv, measure_factor
-from gsd_bench.experts.halfcheetah import (
+from gsd_bench.domains.halfcheetah.expert import (
     EXPERT_FILE,
     VelocityExpert,
     accuracy,
@@ -253,7 +253,7 @@ def test_expert_file_refuses_other_formats(tmp_path):
 
 def test_export_matches_sb3_greedy_actions(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from gsd_bench.experts.halfcheetah_sac import VelocityTrackingVecEnv, _new_model, export_actor
+    from gsd_bench.domains.halfcheetah.sac import VelocityTrackingVecEnv, _new_model, export_actor
 
     env = VelocityTrackingVecEnv(4, seed=0)
     model = _new_model(env, seed=0)
@@ -267,7 +267,7 @@ def test_export_matches_sb3_greedy_actions(tmp_path):
 
 def test_training_env_reward_and_time_limit():
     pytest.importorskip("stable_baselines3")
-    from gsd_bench.experts.halfcheetah_sac import VelocityTrackingVecEnv
+    from gsd_bench.domains.halfcheetah.sac import VelocityTrackingVecEnv
 
     env = VelocityTrackingVecEnv(2, seed=1)
     obs = env.reset()

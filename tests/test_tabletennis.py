@@ -10,17 +10,19 @@ pytest.importorskip("pybullet")
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from gsd_bench.domains.tabletennis import SPEC, command_for, measure_factor  # noqa: E402
+from gsd_bench.domains.tabletennis import SPEC, command_for, measure_factor, pool_metrics  # noqa: E402
 from gsd_bench.domains.tabletennis.ball import (  # noqa: E402
     BALL_MASS, DRAG_K, GRAVITY, TABLE_RESTITUTION, TABLE_Z, BALL_RADIUS,
 )
 from gsd_bench.domains.tabletennis.env import TableTennisEnv  # noqa: E402
+from gsd_bench.evaluator import rollout_pool  # noqa: E402
 from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics  # noqa: E402
 from gsd_bench.domains.tabletennis.success import (  # noqa: E402
     NO_RETURN_HEIGHT, ReturnTracker, return_height, return_index, successful,
 )
 from gsd_bench.metrics import KNN_FLOOR  # noqa: E402
 from gsd_bench.rollout import collect  # noqa: E402
+from gsd_bench.types import Rollout  # noqa: E402
 
 
 class Still:
@@ -157,3 +159,26 @@ def test_bad_actions_are_refused():
         env.step(np.zeros((3, 7)))
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.full((2, 7), np.nan))
+
+
+def _episode(*tracks):
+    """A rollout whose copies follow the given hand-made (1, T + 1, 3) tracks."""
+    track = np.concatenate(tracks, axis=0)
+    n, t1 = track.shape[:2]
+    return Rollout(obs=np.zeros((n, t1, 10)), acts=np.zeros((n, t1 - 1, 7)), rewards=np.zeros((n, t1 - 1)),
+                   info={"ball_pos": track})
+
+
+def test_pool_metrics_score_latents_over_their_five_episodes():
+    # given latent 0 returning in 3 of 5 episodes and latent 1 in 2 of 5, when the pool is scored,
+    # then only latent 0 succeeds (a per-episode average would give both 0.5)
+    episodes = [_episode(RETURN, RETURN), _episode(RETURN, NET), _episode(RETURN, RETURN),
+                _episode(NET, NET), _episode(WIDE, NET)]
+    m = pool_metrics(episodes)
+    assert m["success_rate"] == 0.5
+    assert m["knn_entropy"] == pytest.approx(np.log(KNN_FLOOR))  # one successful latent
+
+
+def test_the_evaluator_hands_the_pool_metrics_all_episodes():
+    _, _, extra = rollout_pool(SPEC, Still(), 2, seed=0, who="still arm")
+    assert extra == {"success_rate": 0.0, "knn_entropy": pytest.approx(np.log(KNN_FLOOR))}

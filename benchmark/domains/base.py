@@ -67,7 +67,12 @@ class DomainSpec:
     notes: str = ""
     """Documented decisions (task return, factor definition) shown by ``gsd-bench list``."""
     extra_metrics: Callable[[Rollout], Mapping[str, float]] | None = field(default=None)
-    """Optional domain-specific metrics over the pool (e.g. success rate)."""
+    """Optional domain-specific metrics of one episode of the pool (e.g. success rate); the
+    evaluator averages them over the E episodes."""
+    pool_metrics: Callable[[list[Rollout]], Mapping[str, float]] | None = field(default=None)
+    """Optional metrics that need all E episodes at once (e.g. "≥ 3 of 5 trials succeed"): gets
+    the E rollouts of the pool (one per episode, each over the same n behaviours) and returns
+    values merged into ``extra_metrics`` (replacing a key the per-episode path also returned)."""
     extra_metric_info: tuple[ExtraMetric, ...] = ()
     """How tables read ``extra_metrics``' outputs (direction, header, decimals); a metric not
     listed is a rate that is better high, shown with three decimals."""

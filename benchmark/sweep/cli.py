@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from gsd_bench.sweep.driver import print_summary, sweep
-from gsd_bench.sweep.grid import (SweepError, check_jobs, expand_grid, job_label, parse_overrides, parse_seeds,
-                                  split_list)
+from gsd_bench.sweep.grid import (SweepError, check_jobs, expand_grid, job_label, number_arg, parse_overrides,
+                                  parse_seeds, split_list)
 from gsd_bench.sweep.jobs import is_finished, should_resume
 
 
@@ -17,7 +17,11 @@ def add_parser(subparsers) -> None:
     s = subparsers.add_parser(
         "sweep", help="run a method × domain × split × seed grid (local processes or Ray), idempotently",
         description="Run every unfinished job of the grid; finished records are skipped, interrupted "
-                    "runs resume from their checkpoints, failures are retried and recorded.")
+                    "runs resume from their checkpoints, failures are retried and recorded.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  gsd-bench sweep --methods gsd,ig --domains pointmaze --seeds 0-4 --out results\n"
+               "  gsd-bench sweep --methods gsd --budget paper --set gsd:lambda_c=1.0 --out results/paper "
+               "--backend ray --address auto")
     s.add_argument("--methods", required=True, help="comma-separated method names (see `gsd-bench list`)")
     s.add_argument("--domains", default="pointmaze", help="comma-separated domains (default: pointmaze)")
     s.add_argument("--splits", default="interpolation,extrapolation", help="comma-separated splits (default: both)")
@@ -27,12 +31,17 @@ def add_parser(subparsers) -> None:
                    help="config override for every method, or for one with METHOD: (repeatable)")
     s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
     s.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
-    s.add_argument("--workers", type=int, help="local worker processes / local Ray CPUs (default: CPU count)")
-    s.add_argument("--cpus-per-job", type=float, default=1, help="CPUs (torch threads) per job (default: 1)")
-    s.add_argument("--gpus-per-job", type=float, default=0, help="GPUs per job, Ray only (default: 0)")
+    s.add_argument("--workers", type=number_arg(int, 1, high=4096),
+                   help="local worker processes / local Ray CPUs (default: CPU count)")
+    s.add_argument("--cpus-per-job", type=number_arg(float, 0, inclusive=False, high=4096), default=1,
+                   help="CPUs (torch threads) per job (default: 1)")
+    s.add_argument("--gpus-per-job", type=number_arg(float, 0, high=64), default=0,
+                   help="GPUs per job, Ray only (default: 0)")
     s.add_argument("--out", default="results", help="results folder (default: results)")
-    s.add_argument("--retries", type=int, default=1, help="retries of a failed job (default: 1)")
-    s.add_argument("--timeout", type=float, metavar="SECONDS", help="kill a job attempt running longer than this")
+    s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1,
+                   help="retries of a failed job (default: 1)")
+    s.add_argument("--timeout", type=number_arg(float, 0, inclusive=False), metavar="SECONDS",
+                   help="kill a job attempt running longer than this")
     s.add_argument("--force", action="store_true",
                    help="re-run finished jobs too, from scratch (after changing code or presets)")
     s.add_argument("--dry-run", action="store_true", help="print the plan (run / resume / skip) and exit")

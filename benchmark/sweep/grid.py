@@ -10,6 +10,26 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from gsd_bench.runner import JobSpec
 
+def number_arg(kind: type, low: float, *, inclusive: bool = True, high: float = float("inf")):
+    """An argparse ``type`` for a finite number in a range (``--workers``, ``--retries``, ``--timeout``...)."""
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                             f"got {text!r}") from None
+        ok = math.isfinite(value) and (value >= low if inclusive else value > low) and value <= high
+        if not ok:
+            bound = f"{'≥' if inclusive else '>'} {low:g}" + (f" and ≤ {high:g}" if math.isfinite(high) else "")
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
 MAX_SWEEP_SEEDS = 10_000
 """At most this many seeds per sweep (a typo like 0-99999999 must not allocate a huge grid)."""
 

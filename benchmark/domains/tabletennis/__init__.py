@@ -17,10 +17,10 @@ Protocol:
 - factor ω: the return's maximum ball height (m above the floor; the table top is at 0.76),
   from the true ball track ``info["ball_pos"]``; no return scores 0.76. Ω = [1.2, 1.9]: the
   range the expert reaches reliably (a flat push peaks ≈ 1.2, a lob ≈ 2.0).
-- ``extra_metrics``: per episode, ``success_rate`` (successful returns / copies) and
-  ``knn_entropy`` (k-NN entropy, K = 50, of up to 100 successful returns' heights); the
-  evaluator averages them over the 5 episodes. ``metrics.latent_metrics`` is App. E.2's exact
-  latent-level form (≥ 3 of 5 trials) for per-trial outcomes.
+- ``pool_metrics`` (App. E.2, over all E = 5 episodes of the pool at once): ``success_rate``, the
+  fraction of latents with ≥ 3 of 5 successful returns, and ``knn_entropy``, the k-NN entropy
+  (K = 50) of up to 100 successful latents' mean successful return height
+  (``metrics.latent_metrics``).
 - expert: commanded with an apex height; ``demo_omegas`` maps a wanted height to the command
   through the measured calibration ``CALIBRATION``.
 """
@@ -33,7 +33,7 @@ from gsd_bench.api import Budget
 from gsd_bench.domains.base import DomainSpec, ExtraMetric
 from gsd_bench.domains.tabletennis.env import ACT_DIM, HORIZON, MAX_DISPLACEMENT, OBS_DIM, TableTennisEnv
 from gsd_bench.domains.tabletennis.expert import TableTennisExpert
-from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics
+from gsd_bench.domains.tabletennis.metrics import latent_metrics
 from gsd_bench.domains.tabletennis.success import return_height, return_index, successful
 from gsd_bench.types import Rollout
 
@@ -42,10 +42,10 @@ RETURN_RANGE = (0.0, 1.0)
 EPISODES = 5
 CALIBRATION = (
     (1.15, 1.25, 1.35, 1.45, 1.55, 1.65, 1.75, 1.85, 1.95, 2.05, 2.15),
-    (1.151, 1.249, 1.328, 1.434, 1.46, 1.571, 1.614, 1.709, 1.797, 1.948, 1.999),
+    (1.234, 1.317, 1.408, 1.507, 1.596, 1.681, 1.782, 1.855, 1.977, 2.088, 2.153),
 )
-"""(commanded apex, median measured return height) of the expert, 8 launches each
-(scripts/bench_tabletennis.py --calibrate re-measures it)."""
+"""(commanded apex, median measured return height) of the expert, 12 launches each (launch seed
+12345; the procedure is in docs/tabletennis.md)."""
 
 
 def command_for(omega: np.ndarray) -> np.ndarray:
@@ -59,10 +59,13 @@ def measure_factor(rollout: Rollout) -> np.ndarray:
     return return_height(rollout.info["ball_pos"])
 
 
-def extra_metrics(rollout: Rollout) -> dict[str, float]:
-    track = rollout.info["ball_pos"]
-    ok = successful(track)
-    return {"success_rate": float(ok.mean()), "knn_entropy": entropy_of(return_height(track)[ok])}
+def pool_metrics(rollouts: list[Rollout]) -> dict[str, float]:
+    """App. E.2 over the pool's E episodes: a latent succeeds with ≥ 3 of its 5 returns, its factor
+    is the mean of its successful heights (``metrics.latent_metrics``)."""
+    tracks = [ro.info["ball_pos"] for ro in rollouts]
+    success = np.stack([successful(t) for t in tracks], axis=1)
+    height = np.stack([return_height(t) for t in tracks], axis=1)
+    return latent_metrics(success, height)
 
 
 SPEC = DomainSpec(
@@ -86,7 +89,7 @@ SPEC = DomainSpec(
     make_expert=lambda omega, seed: TableTennisExpert(omega, seed),
     measure_factor=measure_factor,
     demo_omegas=command_for,
-    extra_metrics=extra_metrics,
+    pool_metrics=pool_metrics,
     extra_metric_info=(
         ExtraMetric("success_rate", lower_is_better=False, label="success rate"),
         ExtraMetric("knn_entropy", lower_is_better=False, label="k-NN entropy", decimals=2),

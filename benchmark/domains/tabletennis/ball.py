@@ -4,7 +4,7 @@ The simulator applies the aerodynamic drag F = −½ ρ C_d A ‖v‖ v as an ex
 physics substep; no Magnus lift (the launcher gives the ball no spin, and the strokes are aimed
 with the frictionless mirror law, so spin stays small — docs/tabletennis.md). ``flight`` integrates
 the same force with the simulator's scheme (semi-implicit Euler at the physics step) and bounces
-the ball off the table top with the table's restitution, frictionless; the expert predicts with
+the ball off the table top with the table's restitution and Coulomb friction; the expert predicts with
 it and the tests check PyBullet's flight against it and against closed forms.
 """
 
@@ -55,7 +55,7 @@ def flight(
 
     Semi-implicit Euler (velocity first), as Bullet integrates; a ball whose centre goes below
     ``TABLE_Z + BALL_RADIUS`` over the table's footprint while falling has its vertical velocity
-    reversed and scaled by the table's restitution (frictionless bounce).
+    reversed and scaled by the table's restitution, and its slide slowed (``BOUNCE_FRICTION``).
     """
     p = np.array(pos, dtype=np.float64).reshape(-1, 3)
     v = np.array(vel, dtype=np.float64).reshape(-1, 3)

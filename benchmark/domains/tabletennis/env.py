@@ -17,8 +17,9 @@ independently, and a client holds at most 1024 of them anyway):
   0.012 m on the flange, face normal along the flange axis, restitution 0.78, low friction.
   Position control (Bullet's motor: ``MOTOR_GAIN``, force 300 N·m).
 
-Step (100 Hz): action a ∈ [−0.1, 0.1]⁷ rad is a joint displacement; the motor target is the
-measured joint position + a; 5 substeps of 2 ms. Observation (10, float32): the 7 joint
+Step (100 Hz): action a ∈ [−0.1, 0.1]⁷ rad is a joint displacement; over the 5 substeps of 2 ms
+the motor target moves from the measured joint position q to q + a (q + a·k/5 at substep k), with
+a / 10 ms as velocity feed-forward. Observation (10, float32): the 7 joint
 positions and the ball position + N(0, 0.005²) per axis. ``info``: the true ``ball_pos`` (n, 3).
 Reward 1 at the step the return is confirmed successful (``success.py``), else 0: the return is
 the number of successful returns (0 or 1).

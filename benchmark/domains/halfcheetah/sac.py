@@ -30,8 +30,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv
 
-from gsd_bench.domains.halfcheetah import ACT_DIM, DT, HORIZON, OBS_DIM, HalfCheetahEnv
-from gsd_bench.experts.halfcheetah import (
+from gsd_bench.domains.halfcheetah.env import ACT_DIM, DT, HORIZON, OBS_DIM, HalfCheetahEnv
+from gsd_bench.domains.halfcheetah.expert import (
     CTRL_COST_WEIGHT,
     TRAIN_COMMANDS,
     VelocityExpert,

@@ -1,6 +1,6 @@
 """The HalfCheetah expert: one SAC policy conditioned on a target forward velocity v*.
 
-Training (``train``, SB3 SAC, in ``halfcheetah_sac``) uses the authors' velocity-tracking reward
+Training (``train``, SB3 SAC, in ``sac.py``) uses the authors' velocity-tracking reward
 1 − (v/v* − 1)² − c · Σ a_i² (v = the step's forward velocity), v* resampled per episode from
 ``TRAIN_COMMANDS`` — wider than Ω = [0.5, 5.5] so that commands calibrated to hit Ω's ends stay
 inside the trained range. The policy sees the observation with ``(v* − 3) / 2.5`` appended.
@@ -35,7 +35,7 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import save_file
 
-from gsd_bench.domains.halfcheetah import DT, HORIZON, HalfCheetahEnv
+from gsd_bench.domains.halfcheetah.env import DT, HORIZON, HalfCheetahEnv
 
 EXPERT_FILE = "halfcheetah/expert.safetensors"
 """Where the shipped expert lives, relative to the demos folder."""
@@ -191,7 +191,7 @@ def load_shipped_expert(demos_dir: Path | None = None) -> VelocityExpert:
     except demos.DemoFileError as exc:
         raise demos.DemoFileError(
             f"{exc} (the expert itself comes from `gsd-bench train-expert --domain halfcheetah`, "
-            f"then gsd_bench.experts.halfcheetah.install)"
+            f"then gsd_bench.domains.halfcheetah.expert.install)"
         ) from exc
     sha = demos.read_manifest(demos_dir)["files"][EXPERT_FILE]["sha256"]
     return _load_cached(str(path.resolve()), sha)
@@ -272,7 +272,7 @@ def train(out_dir: Path, *, total_steps: int, seed: int, resume: bool) -> Path:
 
     Install it with ``install(path)`` (copies it to the demos folder and updates the manifest).
     """
-    from gsd_bench.experts.halfcheetah_sac import train_sac
+    from gsd_bench.domains.halfcheetah.sac import train_sac
 
     out_dir = Path(out_dir)
     raw = train_sac(out_dir, total_steps=total_steps, seed=seed, resume=resume)

@@ -20,6 +20,8 @@ EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 LOG_DIR_ENV = "GSD_BENCH_LOG_DIR"
+ENVIRONMENT_ERRNOS = {28, 122, 30, 13, 17, 20, 21}
+"""OSErrors that are the machine's, not the code's: ENOSPC, EDQUOT, EROFS, EACCES, EEXIST, ENOTDIR, EISDIR."""
 """Where crash logs go (default: ``<temp dir>/gsd-bench-logs``)."""
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
@@ -38,6 +40,7 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
 
 
 def _input_errors() -> tuple[type[BaseException], ...]:
+    from gsd_bench.api import ResumeError  # --resume of a state that is unreadable or of another config
     from gsd_bench.demos import DemoFileError
     from gsd_bench.domains import UnknownDomainError
     from gsd_bench.export import ExportError
@@ -47,7 +50,7 @@ def _input_errors() -> tuple[type[BaseException], ...]:
     from gsd_bench.splits import UnknownSplitError
     from gsd_bench.tune import TuneError
 
-    return (DemoFileError, UnknownDomainError, ExportError, PluginError, UnknownMethodError, BehaviorError,
+    return (ResumeError, DemoFileError, UnknownDomainError, ExportError, PluginError, UnknownMethodError, BehaviorError,
             BudgetError, ConfigError, OutputError, UnknownSplitError, TuneError, argparse.ArgumentTypeError)
 
 
@@ -111,6 +114,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from gsd_bench.runner import JobSpec, rescore, run
 
     command = ["gsd-bench", *sys.argv[1:]]
+    if args.tensorboard and Path(args.tensorboard).exists() and not Path(args.tensorboard).is_dir():
+        from gsd_bench.runner import ConfigError
+
+        raise ConfigError(f"--tensorboard {args.tensorboard} is a file, not a folder; choose a folder")
     if args.checkpoint:
         record = rescore(Path(args.checkpoint), Path(args.out), command=command, method=args.method)
     else:
@@ -202,16 +209,27 @@ def main(argv: list[str] | None = None) -> int:
     except _input_errors() as exc:
         print(f"gsd-bench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        if exc.errno not in ENVIRONMENT_ERRNOS:
+            return _crash(exc)
+        # the machine, not the code: a full disk, a read-only or forbidden folder, a file where a folder goes
+        print(f"gsd-bench: error: {exc.strerror or exc} ({exc.filename or 'a file'}); nothing partial was kept — "
+              f"free space, fix the permissions or choose another path, then run again", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:  # one line, not a traceback; records are written atomically, so none is half-written
         print("gsd-bench: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # not bad input: a bug here or in a plug-in; the traceback goes to a file
-        log = _write_crash_log(exc)
-        print(f"gsd-bench: unexpected error: {type(exc).__name__}: {exc}. This is not a problem with your "
-              f"input but a failure inside gsd-bench or a plug-in method; no partial record was written. "
-              f"The full traceback is in {log} — please include it when you report the problem.",
-              file=sys.stderr)
-        return EXIT_FAILURE
+        return _crash(exc)
+
+
+def _crash(exc: BaseException) -> int:
+    """Exit 1 with one paragraph; the traceback goes to a crash log whose path is printed."""
+    log = _write_crash_log(exc)
+    print(f"gsd-bench: unexpected error: {type(exc).__name__}: {exc}. This is not a problem with your "
+          f"input but a failure inside gsd-bench or a plug-in method; no partial record was written. "
+          f"The full traceback is in {log} — please include it when you report the problem.", file=sys.stderr)
+    return EXIT_FAILURE
 
 
 def _write_crash_log(exc: BaseException) -> Path:

@@ -69,6 +69,28 @@ class DemoSet:
         for name in ("acts", "omega_target", "omega_measured", "interval"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"demo set {self.domain_id}: {name} has {len(getattr(self, name))} rows, obs has {n}")
+        problem = self._problem()
+        if problem:
+            raise ValueError(f"demo set {self.domain_id}: {problem}")
+
+    def _problem(self) -> str | None:
+        """What is wrong with the arrays for this domain (shapes, horizon, finiteness, intervals)."""
+        spec = get_domain(self.domain_id)
+        n, t = len(self.obs), spec.horizon
+        if n == 0:
+            return "no demonstrations"
+        if np.shape(self.obs) != (n, t + 1, spec.obs_dim):
+            return f"obs has shape {np.shape(self.obs)}, expected ({n}, {t + 1}, {spec.obs_dim}) (horizon {t})"
+        if np.shape(self.acts) != (n, t, spec.act_dim):
+            return f"acts has shape {np.shape(self.acts)}, expected ({n}, {t}, {spec.act_dim}) (horizon {t})"
+        for name in ("obs", "acts", "omega_target", "omega_measured"):
+            values = np.asarray(getattr(self, name))
+            if values.dtype.kind != "f" or not np.all(np.isfinite(values)):
+                return f"{name} must hold finite floats"
+        interval = np.asarray(self.interval)
+        if interval.dtype.kind not in "iu" or interval.min() < 0 or interval.max() > 4:
+            return "interval must hold integers 0..4"
+        return None
 
     def trajectories(self, intervals: tuple[int, ...]) -> list[Trajectory]:
         """The demos of the given intervals as method-facing trajectories (no ω)."""

@@ -444,14 +444,18 @@ class OnlineImitation:
         if saved_config != json.dumps(self.config(), sort_keys=True):
             raise ResumeError(f"{self._state_path()} was written with a different config; "
                               "remove it or run with the same options")
-        for k, net in self.nets.items():
-            net.load_state_dict(state["nets"][k])
-        for k, opt in self.opts.items():
-            opt.load_state_dict(state["opts"][k])
-        gen.set_state(state["generator"])
-        if "trace" in state:
-            self.trace = _Trace.from_json(json.loads(state["trace"]))
-        return int(state["iteration"])
+        try:
+            for k, net in self.nets.items():
+                net.load_state_dict(state["nets"][k])
+            for k, opt in self.opts.items():
+                opt.load_state_dict(state["opts"][k])
+            gen.set_state(state["generator"])
+            if "trace" in state:
+                self.trace = _Trace.from_json(json.loads(state["trace"]))
+            return int(state["iteration"])
+        except Exception as exc:  # the right config but damaged contents (shapes, keys, types)
+            raise ResumeError(f"{self._state_path()} cannot be resumed: its contents do not fit this method "
+                              f"({type(exc).__name__}: {exc}); remove it to start from scratch") from exc
 
 
 class _Trace:

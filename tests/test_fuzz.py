@@ -198,3 +198,89 @@ def test_bad_sweep_options_are_refused_before_any_job(tmp_path_factory, capsys, 
                          "--out", str(out), "--no-progress"], capsys)
     assert code == 2 and "Traceback" not in err and option in err, (code, err)
     assert snapshot(out) == {}
+
+
+@pytest.mark.parametrize("case", ["wrong_obs_dim", "nan", "zero_rows", "wrong_horizon"])
+def test_demos_with_a_valid_checksum_but_wrong_content_are_refused(tmp_path, capsys, monkeypatch, case):
+    import numpy as np
+
+    from gsd_bench import demos
+    from gsd_bench.io import atomic_write_bytes, load_npz, npz_bytes
+
+    copy = tmp_path / "demos"
+    shutil.copytree(SHIPPED_DEMOS, copy)
+    arrays = load_npz(copy / "pointmaze/demos.npz")
+    if case == "wrong_obs_dim":
+        arrays["obs"] = arrays["obs"][:, :, :1]
+    elif case == "nan":
+        arrays["obs"] = arrays["obs"].copy()
+        arrays["obs"][0, 0, 0] = np.nan
+    elif case == "zero_rows":
+        arrays = {k: v[:0] for k, v in arrays.items()}
+    else:
+        arrays["obs"], arrays["acts"] = arrays["obs"][:, :10], arrays["acts"][:, :9]
+    atomic_write_bytes(copy / "pointmaze/demos.npz", npz_bytes(arrays))
+    demos.register_file(copy, "pointmaze/demos.npz")  # the checksum matches: only the content is wrong
+    monkeypatch.setenv("GSD_BENCH_DEMOS", str(copy))
+    out = tmp_path / "out"
+    code, err = run_cli(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(out), "--no-progress"], capsys)
+    assert code == 2 and "demos.npz" in err and "Traceback" not in err
+    assert snapshot(out) == {}
+
+
+def test_a_full_disk_is_exit_2_and_leaves_no_record(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from gsd_bench import runner
+
+    def full(path, obj, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(runner, "atomic_write_json", full)
+    out = tmp_path / "out"
+    code, err = run_cli(["evaluate", "--method", "oracle-full", "--budget", "smoke", "--out", str(out)], capsys)
+    assert code == 2 and "No space left on device" in err and "Traceback" not in err
+    assert not list(out.rglob("*.json"))
+
+
+def test_a_tensorboard_path_that_is_a_file_is_refused_before_any_work(tmp_path, capsys):
+    f = tmp_path / "tb"
+    f.write_text("x")
+    code, err = run_cli(["evaluate", "--method", "gsd", "--budget", "smoke", "--out", str(tmp_path / "out"),
+                         "--tensorboard", str(f)], capsys)
+    assert code == 2 and "is a file" in err
+    assert not (tmp_path / "out").exists() and f.read_text() == "x"
+
+
+def test_resume_with_another_config_is_exit_2(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["evaluate", "--method", "gsd", "--budget", "smoke", "--out", str(out), "--no-progress",
+                 "--set", "checkpoint_every=1"]) == 0
+    capsys.readouterr()
+    code, err = run_cli(["evaluate", "--method", "gsd", "--budget", "smoke", "--out", str(out), "--no-progress",
+                         "--resume", "--set", "checkpoint_every=1", "--set", "lambda_c=2.0"], capsys)
+    assert code == 2 and "different config" in err and "Traceback" not in err
+
+
+@pytest.fixture(scope="module")
+def trained_ig(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ig")
+    assert main([*_IG_ARGV, "--out", str(out)]) == 0
+    return out
+
+
+_IG_ARGV = ["evaluate", "--method", "ig", "--budget", "smoke", "--no-progress", "--set", "checkpoint_every=1"]
+
+
+@FAST
+@given(how=DAMAGE, where=st.floats(0, 1))
+def test_damaged_train_states_are_refused_on_resume(tmp_path_factory, capsys, trained_ig, how, where):
+    out = tmp_path_factory.mktemp("resume") / "out"
+    shutil.copytree(trained_ig, out)
+    _damage(out / "pointmaze/extrapolation/ig/seed0.ckpt/train_state.pt", how, where)
+    record = out / "pointmaze/extrapolation/ig/seed0.json"
+    before = record.read_bytes()
+    code, err = run_cli([*_IG_ARGV, "--out", str(out), "--resume"], capsys)
+    assert "Traceback" not in err and code in (0, 2), (code, err)
+    if code == 2:
+        assert "train_state.pt" in err and record.read_bytes() == before

@@ -380,7 +380,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--stat", default="average", choices=("average", "worst"))
     s.set_defaults(func=cmd_tradeoff)
 
-    s = sub.add_parser("offline", help="paper Fig. 12: the offline baselines vs GSD, return vs recovery error")
+    s = sub.add_parser("offline", help="paper Fig. 12: the offline baselines vs GSD (preset rows), return vs recovery error")
     s.add_argument("--results", default="results", help="records folder (default: results)")
     s.add_argument("--out", default="figures", help="output folder (default: figures)")
     s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
@@ -467,7 +467,11 @@ FIG12_METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
 
 
 def cmd_offline(args: argparse.Namespace) -> int:
-    recs = _records(args.results)
+    from gsd_bench.sweep.stale import drop_stale
+
+    # each method's current preset row: tuning-grid points, --set variants and records made with an
+    # older preset would crowd the panels (the leaderboard leaves the stale ones out the same way)
+    recs = drop_stale([r for r in _records(args.results) if not r.overrides])
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     tiers = sorted({r.budget for r in recs if r.method in methods})
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")

@@ -119,3 +119,32 @@ def _plan(method: str, domain: str, split: str, overrides: tuple[tuple[str, str]
 def _canonical(config: Any) -> str:
     """A config as JSON text with sorted keys (tuples and lists alike), for comparison."""
     return json.dumps(config, sort_keys=True, default=str)
+
+
+def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> list:
+    """Leave out records whose stored config differs from the one their method would use now
+    (``gsd_bench.sweep.check_stale``, e.g. made before a preset changed): a table describes today's
+    presets. Each one left out is reported through ``warn`` with the command that refreshes it;
+    a record that cannot be checked (its method does not load, say) is kept and reported why."""
+    from gsd_bench.runner import JobSpec
+
+    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    kept = []
+    for rec in records:
+        try:
+            job = JobSpec(method=rec.method, domain=rec.domain, split=rec.split, seed=rec.seed,
+                          budget=rec.budget, overrides=dict(rec.overrides))
+        except (TypeError, ValueError):
+            kept.append(rec)
+            continue
+        check = check_stale(job, rec)
+        if check.staleness is Staleness.UNKNOWN:
+            warn(f"cannot tell whether {rec.path} is stale ({check.reason}); kept it")
+        if check.stale:
+            warn(f"leaving out {rec.path}: made with another config than {job.method}'s current preset "
+                 f"for {job.domain}/{job.split} (refresh it: gsd-bench sweep --methods {job.method} "
+                 f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "
+                 f"--out {rec.path.parents[3].as_posix() if rec.path else '<its records folder>'})")
+        else:
+            kept.append(rec)
+    return kept

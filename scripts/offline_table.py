@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gsd_bench.records import load_records
+from gsd_bench.sweep.stale import drop_stale
 
 METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
 
@@ -50,6 +51,7 @@ def main() -> None:
     ap.add_argument("--extra", action="append", default=[], metavar="FOLDER:METHOD/LABEL")
     args = ap.parse_args()
     records, _ = load_records(Path(args.results))
+    records = drop_stale(records, warn=lambda msg: None)  # as the leaderboard: today's presets only
     extras = []
     for spec in args.extra:
         folder, _, rest = spec.partition(":")

@@ -272,6 +272,11 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
                      rescore_of: str | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
+    if not (callable(getattr(behaviors, "act", None)) and callable(getattr(behaviors, "reset", None))):
+        from gsd_bench.rollout import BehaviorError
+
+        raise BehaviorError(f"method {job.method!r}: behaviors() returned {type(behaviors).__name__}, which has "
+                            f"no act(obs) and reset() (see gsd_bench.api.Behaviors)")
     result = evaluate_pool(spec, job.split, behaviors, budget.pool_size, seed=job.seed, who=f"method {job.method!r}")
     eval_time = time.perf_counter() - t0
     record = {

@@ -143,6 +143,10 @@ BAD_PLUGIN = textwrap.dedent(
         def fit(self, task, demos, *, budget, seed):
             raise SystemExit(0)
 
+    class NoBehaviors(WrongShape):
+        def behaviors(self, n, *, seed):
+            return None
+
     class NaNConfig(WrongShape):
         def behaviors(self, n, *, seed):
             return _B(n, "ok")
@@ -168,7 +172,8 @@ def test_a_plugin_that_exits_or_reports_nan_fails_loudly_with_no_record(tmp_path
     sys.modules.pop("badplug", None)
 
 
-@pytest.mark.parametrize("cls, needle", [("WrongShape", "shape (100, 3), expected (100, 2)"), ("NaNActions", "NaN")])
+@pytest.mark.parametrize("cls, needle", [("WrongShape", "shape (100, 3), expected (100, 2)"), ("NaNActions", "NaN"),
+                                         ("NoBehaviors", "has no act(obs) and reset()")])
 def test_bad_plugin_actions(tmp_path, monkeypatch, capsys, cls, needle):
     (tmp_path / "badplug.py").write_text(BAD_PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -54,3 +54,28 @@ def test_a_run_killed_at_any_point_resumes_to_the_uninterrupted_numbers(tmp_path
     resumed = json.loads((out / "pointmaze/extrapolation/ig/seed3.json").read_text())
     for key in NUMBERS:
         assert resumed[key] == straight[key], (key, killed)
+
+
+SWEEP = ["sweep", "--methods", "bc,ig", "--domains", "pointmaze", "--splits", "extrapolation", "--seeds", "0-1",
+         "--budget", "smoke", "--workers", "2", "--no-progress", "--set", "ig:checkpoint_every=1"]
+
+
+def _records(out):
+    return {p.relative_to(out).as_posix(): {k: json.loads(p.read_text())[k] for k in NUMBERS}
+            for p in sorted(out.rglob("seed*.json")) if p.name.count(".") == 1}
+
+
+def test_a_sweep_whose_driver_is_killed_loses_nothing_when_run_again(tmp_path):
+    straight = tmp_path / "straight"
+    subprocess.run(_cli(*SWEEP, "--out", str(straight)), check=True, capture_output=True)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(_cli(*SWEEP, "--out", str(out)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(6.0)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGKILL)  # the driver: its workers die with it (PR_SET_PDEATHSIG)
+    proc.wait()
+    for p in out.rglob("*.json"):
+        json.loads(p.read_text())  # nothing half-written
+    again = subprocess.run(_cli(*SWEEP, "--out", str(out)), capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert _records(out) == _records(straight) and len(_records(out)) == 4

@@ -150,10 +150,16 @@ def build_parser() -> argparse.ArgumentParser:
                "(traceback in a crash log; see README)")
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("list", help="domains and methods (plug-ins included)")
+    s = sub.add_parser("list", help="domains and methods (plug-ins included)",
+                       description="The registered domains and methods, plug-ins included.", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  gsd-bench list")
     s.set_defaults(func=cmd_list)
 
-    s = sub.add_parser("generate-demos", help="generate (or --check) the shipped demonstration sets")
+    s = sub.add_parser("generate-demos", help="generate (or --check) the shipped demonstration sets",
+                       description="Regenerate the shipped demonstration sets deterministically, or check "
+                                   "that they reproduce bit for bit.", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n  gsd-bench generate-demos --check\n"
+                              "  gsd-bench generate-demos --domain pointmaze --out /tmp/demos")
     s.add_argument("--domain", choices=domain_ids(), help="one domain (default: all)")
     s.add_argument("--out", help="demos folder (default: the repository's demos/)")
     s.add_argument("--check", action="store_true", help="regenerate into a temp dir and verify bit-identity")
@@ -182,7 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from gsd_bench.experts import TRAINERS  # lazy strings only: nothing heavy is imported here
 
-    s = sub.add_parser("train-expert", help="train a learned expert (HalfCheetah's SAC)")
+    s = sub.add_parser("train-expert", help="train a learned expert (HalfCheetah's SAC)",
+                       description="Train a domain's learned expert (resumable).", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  gsd-bench train-expert --domain halfcheetah --out runs/expert --steps 2000000")
     s.add_argument("--domain", required=True, choices=sorted(TRAINERS))
     s.add_argument("--out", default="runs/expert", help="training folder (checkpoints, logs)")
     s.add_argument("--steps", type=int, default=1_000_000, help="total environment steps")

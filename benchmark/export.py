@@ -253,7 +253,9 @@ def add_parser(subparsers) -> None:
     sub = p.add_subparsers(dest="demos_command", metavar="{export}", required=True)
     s = sub.add_parser("export", help="export the shipped demos as Minari datasets",
                        description="Export the shipped demos as one Minari dataset per domain, "
-                                   "id gsd_bench/<domain>/demos-v0; the .npz files stay canonical.")
+                                   "id gsd_bench/<domain>/demos-v0; the .npz files stay canonical.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  gsd-bench demos export --format minari --domain pointmaze --out minari-datasets")
     s.add_argument("--format", default="minari", choices=FORMATS, help="output format (default: minari)")
     s.add_argument("--domain", choices=domain_ids(), help="one domain (default: all)")
     s.add_argument("--out", default=DEFAULT_OUT,

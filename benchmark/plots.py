@@ -362,7 +362,12 @@ def _draw_wheel(ax, radius: float = COLOR_RADIUS) -> None:
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)")
+        "plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)",
+        description="Figures from run records (recovery, tradeoff, offline) or from a checkpoint (latent, pointmaze).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  gsd-bench plot recovery --results leaderboards/records --budget quick --out figures\n"
+               "  gsd-bench plot offline --results leaderboards/records --budget quick --out figures\n"
+               "  gsd-bench plot latent --checkpoint results/pointmaze/extrapolation/gsd/seed0.ckpt")
     sub = p.add_subparsers(dest="plot", required=True)
 
     s = sub.add_parser("recovery", help="recovery error vs K with standard-error bands (paper Fig. 4)")

@@ -142,9 +142,12 @@ def method_diagnostics(method: Any) -> dict:
     out = fn()
     if not isinstance(out, dict):
         raise TypeError(f"{type(method).__name__}.diagnostics() must return a dict, got {type(out).__name__}")
-    # a diagnostic that is not a finite number is recorded as null (records are standard JSON)
-    return {str(k): (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                     else None if isinstance(v, (int, float)) else v) for k, v in out.items()}
+    def number(v: Any) -> Any:  # a non-finite number is recorded as null (records are standard JSON)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return v
+        return float(v) if math.isfinite(v) else None
+
+    return {str(k): number(v) for k, v in out.items()}
 
 
 def planned_config(method: Any, domain_id: str, split: str) -> dict | None:

@@ -21,6 +21,7 @@ from torch import nn
 from gsd_bench.api import Behaviors, Budget, Task
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods.configs import check_ranges, typed_values
+from gsd_bench.methods.offline import mlp, stack
 from gsd_bench.types import Trajectory
 
 GRAD_STEPS = {"smoke": 200, "quick": 3000, "paper": 10000}
@@ -44,15 +45,6 @@ class BCConfig:
         for name, low in (("batch_size", 1), ("grad_steps", 0), ("eval_every", 1)):
             if getattr(self, name) < low:
                 raise ValueError(f"{name} must be at least {low}, got {getattr(self, name)}")
-
-
-def _mlp(inp: int, out: int, hidden: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inp, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, out))
-
-
-def _stack(demos: Sequence[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
-    return (np.concatenate([d.obs[:-1] for d in demos]).astype(np.float32),
-            np.concatenate([d.acts for d in demos]).astype(np.float32))
 
 
 class _Greedy:
@@ -85,17 +77,17 @@ class BC:
     def fit(self, task: Task, demos: Sequence[Trajectory], *, budget: Budget, seed: int) -> None:
         torch.manual_seed(seed)
         rng = np.random.default_rng(seed)
-        obs, acts = _stack(demos)
+        obs, acts = stack(demos)
         self.mean = obs.mean(axis=0)
         self.std = obs.std(axis=0) + 1e-6
         self.low, self.high = task.action_low, task.action_high
-        self.net = _mlp(task.obs_dim, task.act_dim, self.cfg.hidden)
+        self.net = mlp(task.obs_dim, task.act_dim, self.cfg.hidden)
         opt = torch.optim.Adam(self.net.parameters(), lr=self.cfg.lr)
         x = torch.as_tensor((obs - self.mean) / self.std)
         y = torch.as_tensor(acts)
         val = None
         if task.validation_demos:
-            vo, va = _stack(task.validation_demos)
+            vo, va = stack(task.validation_demos)
             val = (torch.as_tensor((vo - self.mean) / self.std), torch.as_tensor(va))
         steps = self.cfg.grad_steps or GRAD_STEPS[budget.tier]
         best, best_state = np.inf, None
@@ -135,7 +127,7 @@ class BC:
 
         self.set_overrides({k: str(v) for k, v in json.loads((Path(directory) / "config.json").read_text()).items()})
         tensors = load_file(str(Path(directory) / "model.safetensors"))
-        self.net = _mlp(task.obs_dim, task.act_dim, self.cfg.hidden)
+        self.net = mlp(task.obs_dim, task.act_dim, self.cfg.hidden)
         self.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
         for name in ("mean", "std", "low", "high"):
             setattr(self, name, tensors[name].numpy())

@@ -78,7 +78,6 @@ class IBC(OfflineMethod):
     def prepare(self, x, y, rng):
         self.box_low = torch.as_tensor(y.min(axis=0))
         self.box_high = torch.as_tensor(y.max(axis=0))
-        self.tier = getattr(self, "tier", "quick")
 
     def extra_tensors(self):
         return {"box_low": self.box_low, "box_high": self.box_high}

@@ -36,7 +36,13 @@ from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.types import Trajectory
+
+__all__ = ["ResumeError", "Behaviors", "BatchedEnv", "Budget", "Task", "RunContext", "Method", "TIERS",
+           "method_config", "method_diagnostics", "planned_config", "atomic_write_bytes", "atomic_write_json"]
+"""``atomic_write_bytes`` / ``atomic_write_json`` are re-exported for methods: a checkpoint may be
+killed at any moment, so a method writes its files through them (whole file or none)."""
 
 TIERS = ("smoke", "quick", "paper")
 

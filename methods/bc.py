@@ -19,9 +19,9 @@ import torch
 from torch import nn
 
 from gsd_bench.api import Behaviors, Budget, Task
-from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods.configs import check_ranges, typed_values
 from gsd_bench.methods.offline import mlp, stack
+from gsd_bench.methods.persistence import read_model, write_model
 from gsd_bench.types import Trajectory
 
 GRAD_STEPS = {"smoke": 200, "quick": 3000, "paper": 10000}
@@ -112,21 +112,14 @@ class BC:
         return _Greedy(self.net, self.mean, self.std, self.low, self.high)
 
     def save(self, directory: Path) -> None:
-        from safetensors.torch import save
-
-        tensors = {f"net.{k}": v.contiguous() for k, v in self.net.state_dict().items()}
+        tensors = {f"net.{k}": v for k, v in self.net.state_dict().items()}
         for name in ("mean", "std", "low", "high"):
             tensors[name] = torch.as_tensor(np.asarray(getattr(self, name), dtype=np.float32))
-        atomic_write_bytes(Path(directory) / "model.safetensors", save(tensors))
-        atomic_write_json(Path(directory) / "config.json", self.config())
+        write_model(directory, tensors, self.config())
 
     def load(self, directory: Path, task: Task) -> None:
-        import json
-
-        from safetensors.torch import load_file
-
-        self.set_overrides({k: str(v) for k, v in json.loads((Path(directory) / "config.json").read_text()).items()})
-        tensors = load_file(str(Path(directory) / "model.safetensors"))
+        cfg, tensors = read_model(directory)
+        self.set_overrides({k: str(v) for k, v in cfg.items()})
         self.net = mlp(task.obs_dim, task.act_dim, self.cfg.hidden)
         self.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
         for name in ("mean", "std", "low", "high"):

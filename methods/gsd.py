@@ -89,7 +89,7 @@ class GSD(IGConDist):
         for _ in range(cfg.dec_steps):
             metrics = constrained_decoder_step(
                 self.nets["decoder"], self.opts["decoder"], self.nets["multiplier"], self.opts["multiplier"], pairs,
-                lambda_c=cfg.lambda_c, slack=cfg.slack, batch=cfg.dec_batch, gen=self.gen,
+                lambda_c=cfg.lambda_c, slack=cfg.slack, batch=cfg.dec_batch, gen=batch.gen,
                 grad_clip=cfg.dec_grad_clip, form=cfg.constraint_form,
                 lambda_update=cfg.lambda_update, violation_target=cfg.violation_target)
         return metrics

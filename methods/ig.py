@@ -33,7 +33,7 @@ class IG(OnlineImitation):
     def update_discriminator(self, batch: PolicyBatch) -> dict[str, float]:
         cfg, metrics = self.cfg, {}
         for _ in range(cfg.disc_steps):
-            real, fake = expert_and_policy_samples(self.demo, batch.sa, cfg.disc_batch, self.gen)
+            real, fake = expert_and_policy_samples(batch.demo, batch.sa, cfg.disc_batch, batch.gen)
             metrics = adversarial_step(self.nets["disc"], self.opts["disc"], real, fake,
-                                       gp_weight=cfg.gp_weight, gen=self.gen)
+                                       gp_weight=cfg.gp_weight, gen=batch.gen)
         return metrics

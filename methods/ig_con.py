@@ -35,7 +35,7 @@ class IGCon(OnlineImitation):
         cfg, metrics = self.cfg, {}
         policy_saz = self.disc_input(batch.sa, batch.z)
         for _ in range(cfg.disc_steps):
-            real, fake = conditioned_samples(self.demo, batch.demo_latents, policy_saz, cfg.disc_batch, self.gen)
+            real, fake = conditioned_samples(batch.demo, batch.demo_latents, policy_saz, cfg.disc_batch, batch.gen)
             metrics = adversarial_step(self.nets["disc"], self.opts["disc"], real, fake,
-                                       gp_weight=cfg.gp_weight, gen=self.gen)
+                                       gp_weight=cfg.gp_weight, gen=batch.gen)
         return metrics

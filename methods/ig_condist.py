@@ -47,9 +47,9 @@ class IGConDist(OnlineImitation):
         disc = self.nets["disc"]
         policy_saz = self.disc_input(batch.sa, batch.z)
         for _ in range(cfg.disc_steps):
-            real, fake = conditioned_samples(self.demo, batch.demo_latents, policy_saz, cfg.disc_batch, self.gen)
+            real, fake = conditioned_samples(batch.demo, batch.demo_latents, policy_saz, cfg.disc_batch, batch.gen)
             penalty = distillation_penalty(disc, real, fake[: cfg.disc_batch], cfg.distill_weight)
-            metrics = adversarial_step(disc, self.opts["disc"], real, fake, gp_weight=cfg.gp_weight, gen=self.gen,
+            metrics = adversarial_step(disc, self.opts["disc"], real, fake, gp_weight=cfg.gp_weight, gen=batch.gen,
                                        penalty=penalty)
         metrics["charts/bias_b"] = float(disc.bias.detach())
         return metrics

@@ -23,7 +23,6 @@ the same way for all of them:
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Sequence
@@ -33,12 +32,10 @@ import torch
 from torch import nn
 
 from gsd_bench.api import Budget, Task
-from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.methods.configs import check_ranges, typed_values
+from gsd_bench.methods.persistence import read_model, write_model
 from gsd_bench.types import Trajectory
 
-MODEL_FILE = "model.safetensors"
-CONFIG_FILE = "config.json"
 VALIDATION_SEED = 0x7A11D
 
 
@@ -260,23 +257,15 @@ class OfflineMethod:
         return OfflinePool(self, n, seed)
 
     def save(self, directory: Path) -> None:
-        from safetensors.torch import save
-
-        tensors = {f"net.{k}": v.contiguous() for k, v in self.eval_nets().state_dict().items()}
+        tensors = {f"net.{k}": v for k, v in self.eval_nets().state_dict().items()}
         for name in ("obs_mean", "obs_std", "act_mean", "act_std", "low", "high"):
             tensors[f"data.{name}"] = torch.as_tensor(np.asarray(getattr(self, name), dtype=np.float32))
-        tensors.update({f"extra.{k}": v.contiguous() for k, v in self.extra_tensors().items()})
-        atomic_write_bytes(Path(directory) / MODEL_FILE, save(tensors))
-        atomic_write_json(Path(directory) / CONFIG_FILE, self.config())
+        tensors.update({f"extra.{k}": v for k, v in self.extra_tensors().items()})
+        write_model(directory, tensors, self.config())
 
     def load(self, directory: Path, task: Task) -> None:
-        from safetensors.torch import load_file
-
-        cfg = json.loads((Path(directory) / CONFIG_FILE).read_text())
-        if not isinstance(cfg, dict):
-            raise ValueError(f"{directory / CONFIG_FILE}: expected a JSON object")
-        self.cfg = self.Config(**typed_values(self.Config, cfg, where=str(Path(directory) / CONFIG_FILE)))
-        tensors = load_file(str(Path(directory) / MODEL_FILE))
+        cfg, tensors = read_model(directory)
+        self.cfg = self.Config(**typed_values(self.Config, cfg, where=str(Path(directory) / "config.json")))
         for name in ("obs_mean", "obs_std", "act_mean", "act_std", "low", "high"):
             setattr(self, name, tensors[f"data.{name}"].numpy())
         self._set_bounds()

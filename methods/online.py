@@ -9,8 +9,10 @@ One iteration::
     rewards   r = softplus(D_logit(s, a[, z^π])) + (1 − λ_I) · clip(log q(z^π|s,a)) (line 8)
     update    GAE, then PPO or PPOBC on (s, z^π)                                   (line 8)
 
-A method subclasses ``OnlineImitation`` and supplies ``build_models`` and the two hooks; the loop,
-the Method API (fit / behaviors / save / load / checkpoints / logging) live here once.
+A method subclasses ``OnlineImitation`` and supplies ``build_models`` and the two hooks; the loop
+and the Method API live here once, the files in ``persistence`` and the diagnostics / progress in
+``reporting``. The hooks get everything an iteration trains on in its ``PolicyBatch`` (samples,
+demos, the run's generator): no training state is left on the method for later readers.
 
 Why (1 − λ_I): the paper's tables list λ_I = 0.7 … 0.99, but in the authors' code the decoder
 reward's weight is 1 − c with c that number (docs/gsd-fidelity.md); ``lambda_i`` here is the table's number.
@@ -19,7 +21,6 @@ reward's weight is 1 − c with c that number (docs/gsd-fidelity.md); ``lambda_i
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import time
 from dataclasses import dataclass
@@ -30,25 +31,18 @@ import numpy as np
 import torch
 from torch import nn
 
-from gsd_bench.api import Behaviors, Budget, ResumeError, RunContext, Task
-from gsd_bench.io import atomic_write_bytes, atomic_write_json
+from gsd_bench.api import Behaviors, Budget, RunContext, Task
 from gsd_bench.methods import configs
-from gsd_bench.methods.blocks import (OBS_NORM_MODES, adam, demo_tensors, mlp, normalise, obs_clip,
+from gsd_bench.methods.blocks import (OBS_NORM_MODES, DemoTensors, adam, demo_tensors, mlp, normalise, obs_clip,
                                       observation_normaliser)
 from gsd_bench.methods.decoder import GaussianDecoder, decoder_step, gaussian_log_prob, infer_demo_latents
 from gsd_bench.methods.discriminators import imitation_reward
 from gsd_bench.methods.ppo import (GaussianPolicy, PPOConfig, Rollout, bc_warmstart, bc_weight, collect_rollout,
                                    gae, make_optimizer, ppo_update, rl_weight)
+from gsd_bench.methods.persistence import (TRAIN_STATE, load_net_tensors, net_tensors, read_model, read_train_state,
+                                           write_model, write_train_state)
+from gsd_bench.methods.reporting import DIAGNOSTICS_FILE, Reporter, Trace
 from gsd_bench.types import Trajectory
-
-TRAIN_STATE = "train_state.pt"
-MODEL_FILE = "model.safetensors"
-CONFIG_FILE = "config.json"
-DIAGNOSTICS_FILE = "diagnostics.json"
-DIAGNOSED = {"charts/log_q_gain": "log_q_gain", "losses/decoder_log_q": "decoder_log_q",
-             "charts/lambda": "lambda_final", "charts/constraint_violation": "constraint_violation"}
-"""Iteration metrics reported in the run record's ``diagnostics`` (mean over the last iterations)."""
-DIAGNOSTIC_WINDOW = 10
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,6 +108,8 @@ class PolicyBatch:
     next_obs:     (M, obs_dim) s'
     demo_latents: (num_demos, latent_dim) z^ξ inferred before this iteration's updates
     progress:     fraction of the budget spent before this iteration
+    demo:         the (normalised) demonstrations the discriminator and PPOBC train on
+    gen:          the run's random stream (every minibatch is drawn from it)
     """
 
     sa: torch.Tensor
@@ -123,6 +119,8 @@ class PolicyBatch:
     next_obs: torch.Tensor
     demo_latents: torch.Tensor
     progress: float
+    demo: DemoTensors | None = None
+    gen: torch.Generator | None = None
 
 
 class LatentPolicyBehaviors:
@@ -167,7 +165,7 @@ class OnlineImitation:
         self.env_steps_used = 0
         self.nets: dict[str, nn.Module] = {}
         self.opts: dict[str, torch.optim.Optimizer] = {}
-        self.trace = _Trace()
+        self.trace = Trace()
 
     # ----------------------------------------------------------------- hooks (Algorithm 2)
     def build_models(self, sa_dim: int) -> None:
@@ -183,7 +181,7 @@ class OnlineImitation:
         cfg, metrics = self.cfg, {}
         for _ in range(cfg.dec_steps):
             metrics = decoder_step(self.nets["decoder"], self.opts["decoder"], batch.sa, batch.z,
-                                   batch=cfg.dec_batch, gen=self.gen, grad_clip=cfg.dec_grad_clip)
+                                   batch=cfg.dec_batch, gen=batch.gen, grad_clip=cfg.dec_grad_clip)
         return metrics
 
     def lipschitz_scale(self) -> float | None:
@@ -281,30 +279,19 @@ class OnlineImitation:
         return LatentPolicyBehaviors(self.nets["policy"], z, self.shift, self.scale, clip)
 
     def save(self, directory: Path) -> None:
-        from safetensors.torch import save
-
-        tensors = {f"{name}.{k}": v.detach().contiguous().clone() for name, net in self.nets.items()
-                   for k, v in net.state_dict().items()}
-        tensors["obs_shift"], tensors["obs_scale"] = self.shift.clone(), self.scale.clone()
-        atomic_write_bytes(Path(directory) / MODEL_FILE, save(tensors))
-        atomic_write_json(Path(directory) / CONFIG_FILE, self.config())
-        atomic_write_json(Path(directory) / DIAGNOSTICS_FILE, self.trace.to_json())
+        tensors = {**net_tensors(self.nets), "obs_shift": self.shift, "obs_scale": self.scale}
+        write_model(directory, tensors, self.config(), {DIAGNOSTICS_FILE: self.trace.to_json()})
 
     def load(self, directory: Path, task: Task) -> None:
-        from safetensors.torch import load
-
-        saved = json.loads((Path(directory) / CONFIG_FILE).read_text())
+        saved, tensors = read_model(directory)
         self.preset = saved.pop("preset", None)
         saved.pop("method", None)
-        self.cfg = self.Config(**configs.typed_values(self.Config, saved, where=f"{directory / CONFIG_FILE}"))
-        tensors = load((Path(directory) / MODEL_FILE).read_bytes())
+        self.cfg = self.Config(**configs.typed_values(self.Config, saved, where=f"{Path(directory) / 'config.json'}"))
         self._build(task)
-        for name, net in self.nets.items():
-            prefix = f"{name}."
-            net.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
+        load_net_tensors(self.nets, tensors)
         self.shift, self.scale = tensors["obs_shift"], tensors["obs_scale"]
         diag = Path(directory) / DIAGNOSTICS_FILE
-        self.trace = _Trace.from_json(json.loads(diag.read_text())) if diag.exists() else _Trace()
+        self.trace = Trace.from_json(json.loads(diag.read_text())) if diag.exists() else Trace()
 
     # ----------------------------------------------------------------- training
     def _build(self, task: Task) -> None:
@@ -328,26 +315,26 @@ class OnlineImitation:
         shift, scale = observation_normaliser(demos, self.cfg.obs_norm, self.cfg.obs_norm_mode)
         self.shift, self.scale = torch.as_tensor(shift), torch.as_tensor(scale)
         clip = obs_clip(self.cfg.obs_norm_mode) if self.cfg.obs_norm else None
-        self.demo = demo_tensors(demos, shift, scale, clip)
+        demo = demo_tensors(demos, shift, scale, clip)
         horizon = task.horizon
         num_envs = max(1, self.cfg.update_interval // horizon)
         if budget.env_steps < num_envs * horizon:
             num_envs = max(1, budget.env_steps // horizon)
         iterations = max(1, budget.env_steps // (num_envs * horizon))
-        self.gen = gen = torch.Generator().manual_seed(seed)
-        self.trace = _Trace()
+        gen = torch.Generator().manual_seed(seed)
+        self.trace = Trace()
         start = self._resume(gen) if self.ctx.resume else None
         if start is None:
             start = 0
-            self._warm_start(gen)
+            self._warm_start(demo, gen)
         env = task.make_env(num_envs, seed)
         buf = Rollout.empty(horizon, num_envs, task.obs_dim, task.act_dim, self.cfg.latent_dim)
-        reporter = _Reporter(self.ctx, total=iterations * num_envs * horizon, start=start * num_envs * horizon)
+        reporter = Reporter(self.ctx, total=iterations * num_envs * horizon, start=start * num_envs * horizon)
         try:
             for it in range(start, iterations):
                 t0 = time.perf_counter()
                 env_seed = int(np.random.SeedSequence([seed, it]).generate_state(1)[0])
-                metrics = self._iteration(env, buf, gen, env_seed, progress=it / iterations)
+                metrics = self._iteration(env, buf, demo, gen, env_seed, progress=it / iterations)
                 metrics["charts/env_steps_per_s"] = num_envs * horizon / (time.perf_counter() - t0)
                 self.trace.add(metrics)
                 reporter.update((it + 1) * num_envs * horizon, metrics)
@@ -360,21 +347,22 @@ class OnlineImitation:
             reporter.close()
         self.env_steps_used = iterations * num_envs * horizon
 
-    def _warm_start(self, gen: torch.Generator) -> None:
+    def _warm_start(self, demo: DemoTensors, gen: torch.Generator) -> None:
         """BC warm start on demo (s, z) with prior latents (one per demonstration, or one per
         transition): the decoder is untrained, so inferred latents would carry no information yet."""
         cfg = self.cfg
         if cfg.bc_warmstart_steps <= 0:
             return
         if cfg.bc_warmstart_latent == "transition":
-            z = torch.randn(len(self.demo.obs), cfg.latent_dim, generator=gen)
+            z = torch.randn(len(demo.obs), cfg.latent_dim, generator=gen)
         else:
-            z = torch.randn(self.demo.num_demos, cfg.latent_dim, generator=gen)[self.demo.demo]
-        x = torch.cat([self.demo.obs, z], dim=-1)
-        self.bc_warmstart_mse = bc_warmstart(self.nets["policy"], x, self.demo.acts, steps=cfg.bc_warmstart_steps,
+            z = torch.randn(demo.num_demos, cfg.latent_dim, generator=gen)[demo.demo]
+        x = torch.cat([demo.obs, z], dim=-1)
+        self.bc_warmstart_mse = bc_warmstart(self.nets["policy"], x, demo.acts, steps=cfg.bc_warmstart_steps,
                                              lr=cfg.bc_warmstart_lr, minibatch=cfg.minibatch_size, gen=gen)
 
-    def _iteration(self, env, buf: Rollout, gen: torch.Generator, env_seed: int, progress: float) -> dict[str, float]:
+    def _iteration(self, env, buf: Rollout, demo: DemoTensors, gen: torch.Generator, env_seed: int,
+                   progress: float) -> dict[str, float]:
         cfg = self.cfg
         policy, value = self.nets["policy"], self.nets["value"]
         # --- rollout (line 3): z^π ~ N(0, I), one episode per copy
@@ -382,7 +370,7 @@ class OnlineImitation:
         collect_rollout(env, policy, buf, seed=env_seed, shift=self.shift, scale=self.scale,
                         low=self.low, high=self.high, gen=gen,
                         clip=obs_clip(cfg.obs_norm_mode) if cfg.obs_norm else None)
-        batch = self._policy_batch(buf, progress)
+        batch = self._policy_batch(buf, demo, gen, progress)
         # --- the two hooks (lines 4–7)
         metrics = self.update_discriminator(batch)
         metrics |= self.update_decoder(batch)
@@ -397,21 +385,21 @@ class OnlineImitation:
         w = bc_weight(cfg, progress)
         bc = None
         if w > 0:
-            bc = (torch.cat([self.demo.obs, batch.demo_latents[self.demo.demo]], dim=-1), self.demo.acts, w)
+            bc = (torch.cat([demo.obs, batch.demo_latents[demo.demo]], dim=-1), demo.acts, w)
         metrics |= ppo_update(policy, value, self.opts["ppo"], x=batch.x, raw=batch.raw, advantages=adv.reshape(-1),
                               returns=ret.reshape(-1), cfg=cfg, gen=gen, bc=bc, rl_weight=rl_weight(cfg, progress))
         metrics |= reward_stats
         metrics["charts/bc_weight"] = w
         return metrics
 
-    def _policy_batch(self, buf: Rollout, progress: float) -> PolicyBatch:
+    def _policy_batch(self, buf: Rollout, demo: DemoTensors, gen: torch.Generator, progress: float) -> PolicyBatch:
         T, N = buf.horizon, buf.num_envs
         sa = torch.cat([buf.obs[:-1], buf.acts], dim=-1).reshape(T * N, -1)
         z = buf.z.expand(T, -1, -1).reshape(T * N, -1)
         return PolicyBatch(
             sa=sa, z=z, x=buf.policy_inputs().reshape(T * N, -1), raw=buf.raw.reshape(T * N, -1),
-            next_obs=buf.obs[1:].reshape(T * N, -1), demo_latents=infer_demo_latents(self.nets["decoder"], self.demo),
-            progress=progress,
+            next_obs=buf.obs[1:].reshape(T * N, -1), demo_latents=infer_demo_latents(self.nets["decoder"], demo),
+            progress=progress, demo=demo, gen=gen,
         )
 
     # ----------------------------------------------------------------- resumable state
@@ -419,105 +407,17 @@ class OnlineImitation:
         return Path(self.ctx.checkpoint_dir) / TRAIN_STATE
 
     def _save_state(self, iteration: int, gen: torch.Generator) -> None:
-        state = {
-            "iteration": iteration,
-            "config": json.dumps(self.config(), sort_keys=True),
-            "nets": {k: v.state_dict() for k, v in self.nets.items()},
-            "opts": {k: v.state_dict() for k, v in self.opts.items()},
-            "generator": gen.get_state(),
-            "trace": json.dumps(self.trace.to_json()),
-        }
-        buf = io.BytesIO()
-        torch.save(state, buf)
-        atomic_write_bytes(self._state_path(), buf.getvalue())
+        write_train_state(self._state_path(), iteration=iteration, config=self.config(), nets=self.nets,
+                          opts=self.opts, gen=gen, trace=self.trace.to_json())
 
     def _resume(self, gen: torch.Generator) -> int | None:
         """Load the latest training state; returns the iteration to continue from (None: none)."""
-        if self.ctx.checkpoint_dir is None or not self._state_path().exists():
+        if self.ctx.checkpoint_dir is None:
             return None
-        try:
-            state = torch.load(self._state_path(), weights_only=True)
-            saved_config = state["config"]
-        except Exception as exc:  # truncated, not a torch file, or not ours
-            raise ResumeError(f"{self._state_path()} cannot be resumed: it is not a readable training state "
-                              f"({type(exc).__name__}: {exc}); remove it to start from scratch") from exc
-        if saved_config != json.dumps(self.config(), sort_keys=True):
-            raise ResumeError(f"{self._state_path()} was written with a different config; "
-                              "remove it or run with the same options")
-        try:
-            for k, net in self.nets.items():
-                net.load_state_dict(state["nets"][k])
-            for k, opt in self.opts.items():
-                opt.load_state_dict(state["opts"][k])
-            gen.set_state(state["generator"])
-            if "trace" in state:
-                self.trace = _Trace.from_json(json.loads(state["trace"]))
-            return int(state["iteration"])
-        except Exception as exc:  # the right config but damaged contents (shapes, keys, types)
-            raise ResumeError(f"{self._state_path()} cannot be resumed: its contents do not fit this method "
-                              f"({type(exc).__name__}: {exc}); remove it to start from scratch") from exc
-
-
-class _Trace:
-    """The diagnosed metrics of the last ``DIAGNOSTIC_WINDOW`` iterations and λ's running maximum."""
-
-    def __init__(self, recent: dict[str, list[float]] | None = None, lambda_max: float | None = None) -> None:
-        self.recent = {k: list(v) for k, v in (recent or {}).items()}
-        self.lambda_max = lambda_max
-
-    def add(self, metrics: dict[str, float]) -> None:
-        for key, name in DIAGNOSED.items():
-            if key in metrics:
-                self.recent[name] = (self.recent.get(name, []) + [float(metrics[key])])[-DIAGNOSTIC_WINDOW:]
-        if "charts/lambda" in metrics:
-            self.lambda_max = max(self.lambda_max or 0.0, float(metrics["charts/lambda"]))
-
-    def summary(self) -> dict[str, float]:
-        out = {name: float(np.mean(v)) for name, v in self.recent.items() if v}
-        if "lambda_final" in self.recent:
-            out["lambda_final"] = self.recent["lambda_final"][-1]
-        if self.lambda_max is not None:
-            out["lambda_max"] = self.lambda_max
-        return out
-
-    def to_json(self) -> dict[str, Any]:
-        return {"recent": self.recent, "lambda_max": self.lambda_max}
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> "_Trace":
-        return cls(data.get("recent"), data.get("lambda_max"))
-
-
-class _Reporter:
-    """Progress bar (rich) and TensorBoard scalars, each only when the run context asks."""
-
-    def __init__(self, ctx: RunContext, *, total: int, start: int) -> None:
-        self.writer = self.progress = None
-        if ctx.tensorboard_dir is not None:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.writer = SummaryWriter(log_dir=str(ctx.tensorboard_dir), purge_step=start or None)
-        if ctx.progress:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.progress = Progress(TextColumn("[bold]train"), BarColumn(),
-                                     TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
-                                     TextColumn("{task.fields[rate]:,.0f} steps/s"), TimeRemainingColumn(),
-                                     TextColumn("{task.fields[info]}"))
-            self.progress.start()
-            self.task = self.progress.add_task("train", total=total, completed=start, rate=0.0, info="")
-
-    def update(self, steps: int, metrics: dict[str, float]) -> None:
-        if self.writer is not None:
-            for k, v in metrics.items():
-                self.writer.add_scalar(k, v, steps)
-        if self.progress is not None:
-            info = " ".join(f"{k.split('/')[-1]}={metrics[k]:.3g}" for k in
-                            ("losses/discriminator", "losses/decoder_log_q", "losses/policy") if k in metrics)
-            self.progress.update(self.task, completed=steps, rate=metrics["charts/env_steps_per_s"], info=info)
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-        if self.progress is not None:
-            self.progress.stop()
+        loaded = read_train_state(self._state_path(), config=self.config(), nets=self.nets, opts=self.opts, gen=gen)
+        if loaded is None:
+            return None
+        iteration, trace = loaded
+        if trace is not None:
+            self.trace = Trace.from_json(trace)
+        return iteration

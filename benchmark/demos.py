@@ -13,8 +13,6 @@ commanded with.
 
 from __future__ import annotations
 
-import json
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -24,26 +22,15 @@ import numpy as np
 
 from gsd_bench.domains import get_domain
 from gsd_bench.domains.base import DomainSpec
-from gsd_bench.io import atomic_write_bytes, atomic_write_json, load_npz, npz_bytes, sha256_file
+# re-exported: the data folder's helpers were here first (gsd_bench.datafiles now)
+from gsd_bench.datafiles import (MANIFEST, DemoFileError, _regenerate_hint, default_demos_dir,  # noqa: F401
+                                 read_manifest, register_file, verify_file)
+from gsd_bench.io import atomic_write_bytes, load_npz, npz_bytes, sha256_file
 from gsd_bench.rollout import collect
 from gsd_bench.splits import check_split, sample_demo_factors
 from gsd_bench.types import Trajectory
 
 DEMO_SEED = 0
-MANIFEST = "manifest.json"
-
-
-class DemoFileError(RuntimeError):
-    """A demo file is missing, truncated or fails its checksum."""
-
-
-def default_demos_dir() -> Path:
-    env = os.environ.get("GSD_BENCH_DEMOS")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parent.parent / "demos"
-
-
 def demo_file(domain_id: str) -> str:
     return f"{domain_id}/demos.npz"
 
@@ -122,50 +109,6 @@ def generate(spec: DomainSpec, seed: int = DEMO_SEED) -> dict[str, np.ndarray]:
     }
 
 
-def read_manifest(demos_dir: Path) -> dict:
-    """The manifest (checksums and per-domain metadata), validated; ``DemoFileError`` if damaged."""
-    path = Path(demos_dir) / MANIFEST
-    if not path.exists():
-        return {"files": {}, "domains": {}}
-    try:
-        manifest = json.loads(path.read_text())
-        problem = _manifest_problem(manifest)
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        problem = f"not readable JSON: {exc}"
-    if problem:
-        raise DemoFileError(f"{path} is not a valid demo manifest ({problem}); restore it with "
-                            f"`git checkout -- {path}`, or delete it and run `gsd-bench generate-demos`")
-    return manifest
-
-
-def _manifest_problem(manifest: object) -> str | None:
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("files"), dict) \
-            or not isinstance(manifest.get("domains"), dict):
-        return "expected an object with 'files' and 'domains' objects"
-    for rel, entry in manifest["files"].items():
-        if not (isinstance(entry, dict) and isinstance(entry.get("sha256"), str) and len(entry["sha256"]) == 64
-                and isinstance(entry.get("bytes"), int) and not isinstance(entry["bytes"], bool)
-                and entry["bytes"] >= 0):
-            return f"entry {rel!r} needs a 64-character 'sha256' and a non-negative integer 'bytes'"
-    for name, entry in manifest["domains"].items():
-        if not isinstance(entry, dict):
-            return f"domain entry {name!r} is not an object"
-    return None
-
-
-def register_file(demos_dir: Path, rel: str, domain_entry: tuple[str, dict] | None = None) -> None:
-    """Record ``rel``'s checksum (and optionally a domain's metadata) in the manifest, atomically."""
-    demos_dir = Path(demos_dir)
-    manifest = read_manifest(demos_dir)
-    path = demos_dir / rel
-    manifest["files"][rel] = {"sha256": sha256_file(path), "bytes": path.stat().st_size}
-    if domain_entry is not None:
-        manifest["domains"][domain_entry[0]] = domain_entry[1]
-    manifest["files"] = dict(sorted(manifest["files"].items()))
-    manifest["domains"] = dict(sorted(manifest["domains"].items()))
-    atomic_write_json(demos_dir / MANIFEST, manifest)
-
-
 def write(domain_id: str, demos_dir: Path, seed: int = DEMO_SEED) -> Path:
     """Generate a domain's demos into ``demos_dir`` and update the manifest."""
     spec = get_domain(domain_id)
@@ -188,30 +131,6 @@ def write(domain_id: str, demos_dir: Path, seed: int = DEMO_SEED) -> Path:
     }
     register_file(demos_dir, rel, (domain_id, entry))
     return Path(demos_dir) / rel
-
-
-def _regenerate_hint(domain_id: str) -> str:
-    return f"regenerate it with `gsd-bench generate-demos --domain {domain_id}`"
-
-
-def verify_file(demos_dir: Path, rel: str, domain_id: str) -> Path:
-    """Check that ``rel`` exists and matches its manifest checksum; raise ``DemoFileError``."""
-    demos_dir = Path(demos_dir)
-    path = demos_dir / rel
-    expected = read_manifest(demos_dir)["files"].get(rel)
-    if not path.exists():
-        raise DemoFileError(f"demo file {path} is missing; {_regenerate_hint(domain_id)}")
-    if expected is None:
-        raise DemoFileError(f"demo file {path} is not in {demos_dir / MANIFEST}; {_regenerate_hint(domain_id)}")
-    size = path.stat().st_size
-    if size != expected["bytes"]:
-        raise DemoFileError(
-            f"demo file {path} is truncated or altered ({size} bytes, manifest says "
-            f"{expected['bytes']}); {_regenerate_hint(domain_id)}"
-        )
-    if sha256_file(path) != expected["sha256"]:
-        raise DemoFileError(f"demo file {path} fails its sha256 checksum; {_regenerate_hint(domain_id)}")
-    return path
 
 
 def load(domain_id: str, demos_dir: Path | None = None) -> DemoSet:

@@ -195,7 +195,7 @@ def add_parser(subparsers) -> None:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from gsd_bench.io import atomic_write_json
-    from gsd_bench.leaderboard import load_records
+    from gsd_bench.records import read_records as load_records
     from gsd_bench.sweep import check_jobs, expand_grid, parse_seeds, print_summary, split_list, sweep
 
     methods, domains, splits = split_list(args.methods), split_list(args.domains), split_list(args.splits)

@@ -183,32 +183,32 @@ def _load_cached(path: str, sha256: str) -> VelocityExpert:
 
 def load_shipped_expert(demos_dir: Path | None = None) -> VelocityExpert:
     """The expert in ``<demos>/halfcheetah/expert.safetensors``, checked against the manifest."""
-    from gsd_bench import demos
+    from gsd_bench import datafiles
 
-    demos_dir = Path(demos_dir) if demos_dir is not None else demos.default_demos_dir()
+    demos_dir = Path(demos_dir) if demos_dir is not None else datafiles.default_demos_dir()
     try:
-        path = demos.verify_file(demos_dir, EXPERT_FILE, "halfcheetah")
-    except demos.DemoFileError as exc:
-        raise demos.DemoFileError(
+        path = datafiles.verify_file(demos_dir, EXPERT_FILE, "halfcheetah")
+    except datafiles.DemoFileError as exc:
+        raise datafiles.DemoFileError(
             f"{exc} (the expert itself comes from `gsd-bench train-expert --domain halfcheetah`, "
             f"then gsd_bench.domains.halfcheetah.expert.install)"
         ) from exc
-    sha = demos.read_manifest(demos_dir)["files"][EXPERT_FILE]["sha256"]
+    sha = datafiles.read_manifest(demos_dir)["files"][EXPERT_FILE]["sha256"]
     return _load_cached(str(path.resolve()), sha)
 
 
 def install(expert_path: Path, demos_dir: Path | None = None) -> Path:
     """Copy a trained (calibrated) expert into the demos folder and record it in the manifest."""
-    from gsd_bench import demos
+    from gsd_bench import datafiles
 
-    demos_dir = Path(demos_dir) if demos_dir is not None else demos.default_demos_dir()
+    demos_dir = Path(demos_dir) if demos_dir is not None else datafiles.default_demos_dir()
     VelocityExpert.load(expert_path)  # refuse anything that is not an expert file
     dest = demos_dir / EXPERT_FILE
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_name(f".{dest.name}.tmp")
     shutil.copyfile(expert_path, tmp)
     tmp.replace(dest)
-    demos.register_file(demos_dir, EXPERT_FILE)
+    datafiles.register_file(demos_dir, EXPERT_FILE)
     return dest
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -38,7 +40,14 @@ def test_every_preset_builds_every_method_config(name, domain, split):
     preset, values = configs.preset_values(cls.Config, cls.method_id, domain, split)
     cfg = cls.Config(**values)
     assert preset == f"{domain}/{split}"
-    assert cfg.lambda_i == values["lambda_i"]
+    # the file's own values, read independently of preset_values, are what the config holds
+    raw = json.loads((Path(configs.__file__).parent / "presets" / f"{domain}.json").read_text())
+    fields = {f.name for f in dataclasses.fields(cls.Config)}
+    entry = raw.get("methods", {}).get(cls.method_id, {})
+    mine = {**raw.get("all", {}), **raw.get(split, {}), **entry.get("all", {}), **entry.get(split, {})}
+    mine = {k: v for k, v in mine.items() if k in fields}
+    held = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items() if k in mine}
+    assert held == mine
 
 
 @pytest.mark.parametrize("domain", PRESET_DOMAINS)

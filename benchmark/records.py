@@ -57,6 +57,10 @@ class RunRecord(Mapping[str, Any]):
     method: str
     """Registered method name (or ``package.module:Class``)."""
     domain: str
+    gym_id: str | None = None
+    """The domain's namespaced, versioned id when the run was made (``gsd_bench/PointMaze-v0``): a
+    domain whose version has moved on since makes the record stale. None: made before records
+    stored it, read as version 0."""
     split: str
     """``interpolation`` or ``extrapolation``."""
     seed: int
@@ -220,7 +224,7 @@ def _problem(rec: RunRecord) -> str | None:
             return f"{key} is not a non-negative integer"
     if rec.wall_time_s is not None and not _finite(rec.wall_time_s):
         return "wall_time_s is not a finite number"
-    for key in ("job_key", "git_commit", "finished_at"):
+    for key in ("job_key", "git_commit", "finished_at", "gym_id"):
         if getattr(rec, key) is not None and not isinstance(getattr(rec, key), str):
             return f"{key} is not a string"
     return None

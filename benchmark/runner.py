@@ -283,6 +283,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "schema_version": SCHEMA_VERSION,
         "method": job.method,
         "domain": job.domain,
+        "gym_id": spec.gym_id,
         "split": job.split,
         "seed": job.seed,
         "budget": job.budget,
@@ -306,5 +307,11 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
     }
     if rescore_of is not None:
         record["rescore_of"] = rescore_of
-    atomic_write_json(path or job.record_path(out), record, strict=True)
+    write_record(path or job.record_path(out), record)
     return record
+
+
+def write_record(path: Path, record: dict) -> None:
+    """The one place a run record file is written (runs here, and a Ray driver writing what a
+    remote worker returned): whole or not at all, and standard JSON (no NaN or ∞)."""
+    atomic_write_json(path, record, strict=True)

@@ -392,3 +392,27 @@ def test_a_record_whose_method_cannot_load_is_reported_not_silently_current(tmp_
     # while a method that cannot say its config beforehand stays plainly current, without a warning
     oracle = JobSpec(method="oracle-train", seed=0, budget="smoke")
     assert sw.check_stale(oracle, {"config": {"anything": 1}}).staleness is sw.Staleness.CURRENT
+
+
+def test_a_record_of_an_older_domain_version_is_stale(tmp_path, monkeypatch):
+    # Given a finished job, its record stores the domain's versioned id
+    job = JobSpec(method="oracle-train", seed=0, budget="smoke")
+    assert sw.execute(dict(job.__dict__), str(tmp_path), resume=False, attempt=1)["status"] == sw.DONE
+    rec = json.loads(job.record_path(tmp_path).read_text())
+    assert rec["gym_id"] == "gsd_bench/PointMaze-v0" and not sw.is_stale(job, rec)
+    # and a record from before the field existed reads as version 0, i.e. current today
+    assert not sw.is_stale(job, {k: v for k, v in rec.items() if k != "gym_id"})
+    # when the domain moves on to v1, the record is stale (without any simulator being asked)
+    from gsd_bench import domains
+
+    monkeypatch.setitem(domains.GYM_IDS, "pointmaze", ("gsd_bench/PointMaze-v1", 25))
+    check = sw.check_stale(job, rec)
+    assert check.stale and "PointMaze-v0" in check.reason and "PointMaze-v1" in check.reason
+    assert not sw.is_finished(job, tmp_path)
+    # and a table leaves it out, saying why
+    from gsd_bench.records import read_records
+    from gsd_bench.sweep.stale import drop_stale
+
+    warnings: list[str] = []
+    assert drop_stale(read_records(tmp_path), warn=warnings.append) == []
+    assert any("and the domain is now gsd_bench/PointMaze-v1" in w for w in warnings)

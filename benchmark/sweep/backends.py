@@ -230,7 +230,7 @@ class RayBackend:
         self.inflight[ref] = task
 
     def wait(self) -> list[tuple[Pending, Attempt]]:
-        from gsd_bench.io import atomic_write_json
+        from gsd_bench.runner import write_record
 
         if not self.inflight:
             return []
@@ -244,7 +244,7 @@ class RayBackend:
                 result = Attempt.failed(f"{type(exc).__name__}: {str(exc).strip()[:2000]}",
                                         wall_time_s=task.running_for())
             if result.record is not None and (task.force or not is_finished(task.job, self.out)):
-                atomic_write_json(task.job.record_path(self.out), result.record)
+                write_record(task.job.record_path(self.out), result.record)
             finished.append((task, result.without_record()))
         if self.timeout_s:
             for ref, task in list(self.inflight.items()):

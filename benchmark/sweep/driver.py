@@ -15,7 +15,7 @@ from gsd_bench.sweep.backends import Pending, make_backend
 from gsd_bench.sweep.grid import SweepError, job_label
 from gsd_bench.sweep.jobs import (failed_path, is_finished, read_json, record_failure, running_path,
                                   should_resume, show)
-from gsd_bench.sweep.stale import is_stale
+from gsd_bench.sweep.stale import check_stale, is_stale
 
 if TYPE_CHECKING:
     from gsd_bench.runner import JobSpec
@@ -130,9 +130,9 @@ def _plan(jobs: list[JobSpec], out: Path, *, force: bool) -> tuple[dict[str, Job
                   f"{other.get('budget')}, overrides {other.get('overrides')}); this sweep replaces it",
                   file=sys.stderr)
         elif other is not None and not force and is_stale(job, other):
-            print(f"note: {show(job.record_path(out))} was made with another config than "
-                  f"{job.method}'s current preset for {job.domain}/{job.split}; this sweep re-runs it",
-                  file=sys.stderr)
+            why = check_stale(job, other).reason or (f"was made with another config than {job.method}'s current "
+                                                     f"preset for {job.domain}/{job.split}")
+            print(f"note: {show(job.record_path(out))} {why}; this sweep re-runs it", file=sys.stderr)
         outcomes[job.key()] = JobOutcome(job=job, status=Status.PENDING, attempts=0,
                                          record_path=job.record_path(out))
         queue.append(Pending(job=job, attempt=1, resume=False, force=force))

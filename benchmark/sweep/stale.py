@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import json
+import re
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -38,7 +39,8 @@ class StaleCheck:
 
     staleness: Staleness
     reason: str | None = None
-    """For ``UNKNOWN``: the method and the error that kept its plan from being made."""
+    """For ``UNKNOWN``: the method and the error that kept its plan from being made; for ``STALE``
+    from a domain version, which versions (None: the config differs)."""
 
     @property
     def stale(self) -> bool:
@@ -64,6 +66,9 @@ def check_stale(job: JobSpec, record: Mapping[str, Any]) -> StaleCheck:
     the method's ``legacy_config`` value — the setting that reproduces what runs did before the
     option existed — so adding an option does not make every old record stale, while changing
     its default does."""
+    moved = domain_moved_on(job.domain, record.get("gym_id"))
+    if moved:
+        return StaleCheck(Staleness.STALE, moved)
     config = record.get("config")
     if not isinstance(config, dict):
         return StaleCheck(Staleness.CURRENT)
@@ -74,6 +79,27 @@ def check_stale(job: JobSpec, record: Mapping[str, Any]) -> StaleCheck:
         return StaleCheck(Staleness.CURRENT)
     stale = _canonical({**plan.legacy, **config}) != plan.text
     return StaleCheck(Staleness.STALE if stale else Staleness.CURRENT)
+
+
+def domain_moved_on(domain: str, gym_id: Any) -> str | None:
+    """Why a record made on ``gym_id`` no longer describes ``domain`` (its version has moved on
+    since), or None. From the registry's data alone: no simulator is imported. A record without a
+    ``gym_id`` predates the field and is read as version 0; a domain not in the registry (a
+    plug-in's) is not checked."""
+    from gsd_bench.domains import GYM_IDS
+
+    current = GYM_IDS.get(domain)
+    if current is None:
+        return None
+    made_on = gym_id if isinstance(gym_id, str) else None
+    if _version(made_on) != _version(current[0]):
+        return f"was made on {made_on or 'version 0'}, and the domain is now {current[0]}"
+    return None
+
+
+def _version(gym_id: str | None) -> int:
+    match = re.search(r"-v(\d+)$", gym_id or "")
+    return int(match.group(1)) if match else 0
 
 
 def is_stale(job: JobSpec, record: Mapping[str, Any], *, warn: Callable[[str], None] | None = None) -> bool:
@@ -141,8 +167,9 @@ def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> l
         if check.staleness is Staleness.UNKNOWN:
             warn(f"cannot tell whether {rec.path} is stale ({check.reason}); kept it")
         if check.stale:
-            warn(f"leaving out {rec.path}: made with another config than {job.method}'s current preset "
-                 f"for {job.domain}/{job.split} (refresh it: gsd-bench sweep --methods {job.method} "
+            why = check.reason or (f"made with another config than {job.method}'s current preset "
+                                   f"for {job.domain}/{job.split}")
+            warn(f"leaving out {rec.path}: {why} (refresh it: gsd-bench sweep --methods {job.method} "
                  f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "
                  f"--out {rec.path.parents[3].as_posix() if rec.path else '<its records folder>'})")
         else:

@@ -19,15 +19,16 @@ DEFAULTS = {
     ("cli.py", "pointmaze"): "`gsd-bench evaluate --domain` default",
     ("sweep/cli.py", "pointmaze"): "`gsd-bench sweep --domains` default",
     ("tune.py", "pointmaze"): "`gsd-bench tune --domains` default",
-    **{("plots.py", m): "`gsd-bench plot offline --methods` default: the methods of paper Fig. 12"
+    **{("plots/cli.py", m): "`gsd-bench plot offline --methods` default: the methods of paper Fig. 12"
        for m in ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")},
 }
 """Names the core may say: defaults of the command line, each its one documented value."""
 
 NOT_YET = {
     ("runner.py", "pointmaze"): "JobSpec's default domain (a CLI default belongs to the CLI)",
-    ("plots.py", "pointmaze"): "`plot pointmaze` (paper Fig. 2) is PointMaze's own figure and imports its "
-                               "start and goal; it moves once a domain can declare its figures",
+    **{(f"plots/{name}.py", "pointmaze"): "`plot pointmaze` (paper Fig. 2) is PointMaze's own figure and imports "
+                                           "its start and goal; it moves once a domain can declare its figures"
+       for name in ("cli", "from_checkpoints", "names")},
 }
 """Known offenders, left for later parts of issue 12. Remove an entry when its cause is gone."""
 
@@ -86,6 +87,7 @@ def test_records_flow_one_way_into_tables_and_figures():
              "gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.cli"}
     for name in ("records", "display", "statistics"):
         assert not _imports(CORE / f"{name}.py") & above, name
-    assert not _imports(CORE / "plots.py") & (above - {"gsd_bench.plots"})
+    for path in sorted((CORE / "plots").glob("*.py")):
+        assert not _imports(path) & (above - {"gsd_bench.plots"}), path.name
     for name in ("orderings", "selections"):
         assert "gsd_bench.leaderboard" not in _imports(CORE / f"{name}.py"), name

@@ -1,0 +1,38 @@
+"""``gsd-bench leaderboard``: the subcommand's options."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gsd_bench.leaderboard.write import write_leaderboards
+
+
+def add_parser(subparsers) -> None:
+    s = subparsers.add_parser("leaderboard", help="Markdown + CSV tables (and figures) from run records",
+                              description="Build leaderboards/<domain>-<split>.md/.csv, figures and an index "
+                                          "from the run records under --results.",
+                              formatter_class=argparse.RawDescriptionHelpFormatter,
+                              epilog="example:\n  gsd-bench leaderboard --results leaderboards/records "
+                                     "--out leaderboards")
+    s.add_argument("--results", default="results", help="records folder (default: results)")
+    s.add_argument("--out", default="leaderboards", help="output folder (default: leaderboards)")
+    s.add_argument("--paper-csv", help="the paper's numbers (default: the copy shipped in the package)")
+    s.add_argument("--no-figures", action="store_true", help="tables only")
+    s.add_argument("--include-stale", action="store_true",
+                   help="keep records made with another config than the method's current preset (left out by default)")
+    s.set_defaults(func=cmd_leaderboard)
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from gsd_bench.runner import OutputError
+
+    try:
+        paths = write_leaderboards(Path(args.results), Path(args.out),
+                                   paper_csv=Path(args.paper_csv) if args.paper_csv else None,
+                                   figures=not args.no_figures, include_stale=args.include_stale)
+    except FileNotFoundError as exc:
+        raise OutputError(str(exc)) from exc
+    for p in paths:
+        print(f"wrote {p}")
+    return 0

@@ -1,0 +1,174 @@
+"""Figures drawn from run records alone: recovery error vs K (paper Fig. 4) and recovery error vs
+normalised return (Fig. 5; Fig. 12 is this plot for GSD and the offline baselines)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from gsd_bench.display import reference_rank
+from gsd_bench.metrics import KS
+from gsd_bench.plots.style import pyplot, save
+from gsd_bench.records import RunRecord, as_records
+from gsd_bench.statistics import mean_se
+
+REFERENCE_GREYS = ("0.2", "0.55")
+"""Line colour of the reference rows (dotted), in their order; later ones take the last grey."""
+
+
+def _select_tier(records: list[RunRecord], budget: str | None) -> tuple[list[RunRecord], str]:
+    from gsd_bench.runner import ConfigError
+
+    tiers = sorted({r.budget for r in records})
+    if budget is None:
+        if len(tiers) != 1:
+            raise ConfigError(f"records of several budget tiers ({', '.join(tiers)}); pick one with --budget")
+        budget = tiers[0]
+    chosen = [r for r in records if r.budget == budget]
+    if not chosen:
+        raise ConfigError(f"no records of budget tier {budget!r} (found: {', '.join(tiers) or 'none'})")
+    return chosen, budget
+
+
+def _reference_ranks(records: list[RunRecord]) -> dict[str, int]:
+    """Curves that are reference rows (their method's declared rank): a reference method's
+    records run as it is, not tuned or with ``--set`` options."""
+    out = {}
+    for r in records:
+        rank = reference_rank(r.method) if r.label == r.method else None
+        if rank is not None:
+            out[r.label] = rank
+    return out
+
+
+def _methods(records: list[RunRecord]) -> list[str]:
+    """Curves in legend order: the reference rows in their order, then the rest by name."""
+    names = sorted({r.label for r in records})
+    ranks = _reference_ranks(records)
+    return sorted((m for m in names if m in ranks), key=ranks.get) + [m for m in names if m not in ranks]
+
+
+def _colors(methods: list[str], ranks: Mapping[str, int]) -> dict[str, Any]:
+    plt = pyplot()
+    cycle = plt.get_cmap("tab10")
+    others = [m for m in methods if m not in ranks]
+    out = {m: dict(color=REFERENCE_GREYS[min(ranks[m], len(REFERENCE_GREYS) - 1)], linestyle=":")
+           for m in methods if m in ranks}
+    out.update({m: dict(color=cycle(i % 10), linestyle="-") for i, m in enumerate(others)})
+    return out
+
+
+def _cells(records: list[RunRecord]) -> dict[tuple[str, str], list[RunRecord]]:
+    cells: dict[tuple[str, str], list[RunRecord]] = defaultdict(list)
+    for r in records:
+        cells[(r.domain, r.split)].append(r)
+    return dict(sorted(cells.items()))
+
+
+def plot_recovery(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, budget: str | None = None,
+                  key: str = "recovery_error", paper: dict | None = None) -> Path:
+    """Recovery error vs K, mean ± s.e. band over seeds per method; one row per (domain, split).
+    ``records``: ``RunRecord``s (or record dicts, validated into them)."""
+    records, budget = _select_tier(as_records(records), budget)
+    plt = pyplot()
+    cells = _cells(records)
+    methods = _methods(records)
+    style = _colors(methods, _reference_ranks(records))
+    fig, axes = plt.subplots(len(cells), 2, figsize=(11, 3.4 * len(cells)), squeeze=False, layout="constrained")
+    for row, ((domain, split), recs) in enumerate(cells.items()):
+        for col, stat in enumerate(("average", "worst")):
+            ax = axes[row, col]
+            for m in methods:
+                mine = [r for r in recs if r.label == m]
+                if not mine:
+                    continue
+                stats = [mean_se(getattr(r, key)[stat][str(k)] for r in mine) for k in KS]
+                mean = np.array([s[0] for s in stats])
+                se = np.array([s[1] or 0.0 for s in stats])
+                ax.plot(KS, mean, marker="o", ms=3, label=f"{m} (n={len(mine)})", **style[m])
+                ax.fill_between(KS, mean - se, mean + se, color=style[m]["color"], alpha=0.2, lw=0)
+                cell = [(paper or {}).get((domain, split, stat, m, k)) for k in KS] if key == "recovery_error" else []
+                if cell and all(c is not None for c in cell):
+                    ax.plot(KS, [c[0] for c in cell], color=style[m]["color"], linestyle="--", alpha=0.7,
+                            marker="x", ms=3, label=f"{m} (paper)")
+            where = "test" if key == "recovery_error" else "train"
+            log = _needs_log_axis(ax)
+            ax.set_title(f"{domain} / {split} — {stat} ({where} midpoints)", fontsize=9)
+            ax.set_xlabel("K (behaviours searched)")
+            ax.set_ylabel("recovery error" + (" (log scale)" if log else ""))
+            ax.set_xticks(KS)
+            ax.grid(alpha=0.3)
+    _figure_legend(fig, axes)
+    fig.suptitle(f"Recovery error vs K — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
+    return save(fig, out)
+
+
+LOG_AXIS_RATIO = 20.0
+"""A panel whose largest plotted error is this many times its smallest gets a log y axis, so one
+row orders of magnitude worse than the rest (BC on DriveLaneshift) does not flatten the others."""
+
+
+def _needs_log_axis(ax) -> bool:
+    ys = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()] or [np.zeros(0)])
+    ys = ys[np.isfinite(ys) & (ys > 0)]
+    if len(ys) and ys.max() / ys.min() > LOG_AXIS_RATIO:
+        ax.set_yscale("log")
+        return True
+    return False
+
+
+def _figure_legend(fig, axes) -> None:
+    """One legend for all panels (a method has the same colour everywhere), outside the plots."""
+    handles: dict[str, Any] = {}
+    for ax in np.ravel(axes):
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside right upper", fontsize=8)
+
+
+def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, budget: str | None = None,
+                  k: int = 50, stat: str = "average", methods: Sequence[str] | None = None,
+                  title: str | None = None) -> Path:
+    """Recovery error at K vs normalised return (mean ± s.e. both ways); one panel per (domain, split).
+    ``methods``: only these methods' records (paper Fig. 12 is this plot for GSD and the offline ones)."""
+    records = as_records(records)
+    if k not in KS:
+        from gsd_bench.runner import ConfigError
+
+        raise ConfigError(f"--k must be one of {', '.join(map(str, KS))}, got {k}")
+    if methods is not None:
+        from gsd_bench.runner import ConfigError
+
+        records = [r for r in records if r.method in set(methods)]
+        if not records:
+            raise ConfigError(f"no records of the methods {', '.join(methods)}")
+    records, budget = _select_tier(records, budget)
+    plt = pyplot()
+    cells = _cells(records)
+    methods = _methods(records)
+    style = _colors(methods, _reference_ranks(records))
+    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
+                             layout="constrained")
+    for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
+        for m in methods:
+            mine = [r for r in recs if r.label == m]
+            if not mine:
+                continue
+            x, xe, _ = mean_se(r.normalized_return for r in mine)
+            y, ye, _ = mean_se(r.recovery_error[stat][str(k)] for r in mine)
+            ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
+                        label=m)
+            ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        log = _needs_log_axis(ax)
+        ax.set_title(f"{domain} / {split}", fontsize=9)
+        ax.set_xlabel("normalised return (higher is better)")
+        ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better{', log scale' if log else ''})")
+        ax.grid(alpha=0.3)
+    _figure_legend(fig, axes)
+    fig.suptitle(f"{title or 'Recovery vs task performance'} — budget tier {budget}, mean ± s.e. over seeds",
+                 fontsize=10)
+    return save(fig, out)

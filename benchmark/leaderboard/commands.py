@@ -13,13 +13,10 @@ from gsd_bench.leaderboard.tables import Row, Table
 def sweep_command(table: Table, rows: list[Row], *, out: str | None = None) -> str:
     """The ``gsd-bench sweep`` that makes ``rows`` of ``table`` (rows sharing seeds): their methods
     in order, every row's overrides as ``--set method:key=value``, and ``--out`` when given."""
-    from gsd_bench.sweep import format_seeds
+    from gsd_bench.sweep.grid import sweep_command as command
 
-    methods = ",".join(dict.fromkeys(r.method for r in rows))
-    sets = "".join(f" --set {r.method}:{k}={v}" for r in rows for k, v in sorted(r.overrides.items()))
-    cmd = (f"gsd-bench sweep --methods {methods} --domains {table.domain} --splits {table.split} "
-           f"--seeds {format_seeds(rows[0].seeds)} --budget {table.budget}{sets}")
-    return cmd if out is None else f"{cmd} --out {out}"
+    return command([r.method for r in rows], table.domain, table.split, rows[0].seeds, table.budget,
+                   [(r.method, k, v) for r in rows for k, v in sorted(r.overrides.items())], out)
 
 
 def leaderboard_command(records_dir: str, out_dir: str) -> str:

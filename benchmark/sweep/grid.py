@@ -146,6 +146,16 @@ def evaluate_command(job: JobSpec) -> list[str]:
     return cmd
 
 
+def sweep_command(methods: list[str], domain: str, split: str, seeds: list[int], budget: str,
+                  sets: list[tuple[str, str, str]] = (), out: str | None = None) -> str:
+    """The one ``gsd-bench sweep`` command line that makes records (tables print it to reproduce
+    themselves, stale-record warnings to refresh one): ``sets`` are (method, key, value) as
+    ``--set method:key=value``; ``--out`` when given."""
+    cmd = (f"gsd-bench sweep --methods {','.join(dict.fromkeys(methods))} --domains {domain} --splits {split} "
+           f"--seeds {format_seeds(seeds)} --budget {budget}" + "".join(f" --set {m}:{k}={v}" for m, k, v in sets))
+    return cmd if out is None else f"{cmd} --out {out}"
+
+
 def job_label(job: JobSpec) -> str:
     """How progress lines name a job: ``domain/split/method seed N``."""
     return f"{job.domain}/{job.split}/{job.method} seed {job.seed}"

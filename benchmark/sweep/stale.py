@@ -153,6 +153,7 @@ def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> l
     presets. Each one left out is reported through ``warn`` with the command that refreshes it;
     a record that cannot be checked (its method does not load, say) is kept and reported why."""
     from gsd_bench.runner import JobSpec
+    from gsd_bench.sweep.grid import sweep_command
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     kept = []
@@ -169,9 +170,10 @@ def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> l
         if check.stale:
             why = check.reason or (f"made with another config than {job.method}'s current preset "
                                    f"for {job.domain}/{job.split}")
-            warn(f"leaving out {rec.path}: {why} (refresh it: gsd-bench sweep --methods {job.method} "
-                 f"--domains {job.domain} --splits {job.split} --seeds {job.seed} --budget {job.budget} "
-                 f"--out {rec.path.parents[3].as_posix() if rec.path else '<its records folder>'})")
+            out = rec.path.parents[3].as_posix() if rec.path else "<its records folder>"
+            refresh = sweep_command([job.method], job.domain, job.split, [job.seed], job.budget,
+                                    [(job.method, k, v) for k, v in sorted(job.overrides.items())], out)
+            warn(f"leaving out {rec.path}: {why} (refresh it: {refresh})")
         else:
             kept.append(rec)
     return kept

@@ -22,7 +22,6 @@ and, optionally,
 - ``legacy_config: dict`` — for options added after records were made, the value that
   reproduces what runs did before the option existed (a sweep reads a key an old record's
   config lacks at this value when it checks whether the record is stale);
-- ``learns: bool`` class attribute — ``False`` for methods that need no training (oracles).
 
 Methods register under the entry-point group ``gsd_bench.methods`` (see README) or are named on
 the command line as ``package.module:ClassName``.

@@ -21,7 +21,6 @@ from gsd_bench.types import Trajectory
 
 
 class _Oracle:
-    learns = False
     train_only: bool = False
 
     def __init__(self) -> None:

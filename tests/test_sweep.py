@@ -29,8 +29,6 @@ TOYS = textwrap.dedent('''
 
 
     class _Base:
-        learns = True
-
         def fit(self, task, demos, *, budget, seed):
             pass
 

@@ -33,8 +33,17 @@ def rollout_pool(
     spec: DomainSpec, behaviors: Behaviors, n: int, *, seed: int, who: str
 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Roll out n behaviours E times; returns (factor (N,), normalised return (N,), extras)."""
+    factors, returns, extra, _ = behavior_outcomes(spec, behaviors, n, seed=seed, who=who)
+    return factors, returns, extra
+
+
+def behavior_outcomes(
+    spec: DomainSpec, behaviors: Behaviors, n: int, *, seed: int, who: str
+) -> tuple[np.ndarray, np.ndarray, dict[str, float], np.ndarray | None]:
+    """``rollout_pool``'s results and, for a domain that declares ``succeeded``, each behaviour's
+    fraction of successful episodes (N,) (None otherwise)."""
     env = spec.make_env(n, seed)
-    factors, returns, extras, rollouts = [], [], [], []
+    factors, returns, extras, rollouts, successes = [], [], [], [], []
     for s in episode_seeds(seed, spec.episodes_per_behavior):
         ro = collect(
             env, behaviors, horizon=spec.horizon, act_dim=spec.act_dim,
@@ -46,10 +55,13 @@ def rollout_pool(
             extras.append(dict(spec.extra_metrics(ro)))
         if spec.pool_metrics is not None:
             rollouts.append(ro)
+        if spec.succeeded is not None:
+            successes.append(np.asarray(spec.succeeded(ro), dtype=np.float64))
     extra = {k: float(np.mean([e[k] for e in extras])) for k in (extras[0] if extras else {})}
     if spec.pool_metrics is not None:
         extra.update({k: float(v) for k, v in spec.pool_metrics(rollouts).items()})
-    return np.mean(factors, axis=0), np.mean(returns, axis=0), extra
+    success = np.mean(successes, axis=0) if successes else None
+    return np.mean(factors, axis=0), np.mean(returns, axis=0), extra, success
 
 
 def evaluate_pool(

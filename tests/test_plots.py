@@ -202,3 +202,20 @@ def test_checkpoint_figure_names_parse_back():
         "pointmaze", "pointmaze", "extrapolation", "ig-condist", "3")
     assert plots.parse_checkpoint_figure("latent-halfcheetah-interpolation-gsd-seed0")[0] == "latent"
     assert plots.parse_checkpoint_figure("recovery-quick") is None
+
+
+def test_a_domain_that_declares_success_is_painted_white_where_the_task_fails(toy_checkpoints):
+    import dataclasses
+
+    from gsd_bench.plots.from_checkpoints import _latent_outcomes
+
+    model = plots.load_checkpoint(toy_checkpoints["LatentToy"])
+    # Given PointMaze declaring that only behaviours crossing x = 0 above y = 0.2 succeed
+    spec = dataclasses.replace(model.spec, succeeded=lambda ro: model.spec.measure_factor(ro) > 0.2)
+    axis, factors, returns, success = _latent_outcomes(dataclasses.replace(model, spec=spec), extent=3.0,
+                                                       resolution=13, seed=0)
+    # then the success map is that test, per behaviour (one episode each here)
+    assert success is not None and set(np.unique(success)) <= {0.0, 1.0}
+    assert np.array_equal(success == 1.0, factors > 0.2)
+    # and without the hook there is none, so the map falls back to the return threshold
+    assert _latent_outcomes(model, extent=3.0, resolution=13, seed=0)[3] is None

@@ -73,6 +73,10 @@ class DomainSpec:
     """Optional metrics that need all E episodes at once (e.g. "≥ 3 of 5 trials succeed"): gets
     the E rollouts of the pool (one per episode, each over the same n behaviours) and returns
     values merged into ``extra_metrics`` (replacing a key the per-episode path also returned)."""
+    succeeded: Callable[[Rollout], np.ndarray] | None = field(default=None)
+    """Optional: which episodes of a rollout did the task, (n,) bool (e.g. the block placed on the
+    target line). Latent maps paint a behaviour that fails it white; without it, one whose
+    normalised return is below the map's threshold."""
     extra_metric_info: tuple[ExtraMetric, ...] = ()
     """How tables read ``extra_metrics``' outputs (direction, header, decimals); a metric not
     listed is a rate that is better high, shown with three decimals."""

@@ -28,7 +28,14 @@ def latent_grid(model: LoadedModel, *, extent: float = 3.0, resolution: int = 51
     """Factor and normalised return of the behaviour at each latent of a resolution² grid over
     [−extent, extent]² (latent dims beyond the first two held at 0). Returns (axis, factor, return),
     the maps with shape (resolution, resolution) indexed [z1, z0]."""
-    from gsd_bench.evaluator import rollout_pool
+    axis, factors, returns, _ = _latent_outcomes(model, extent=extent, resolution=resolution, seed=seed)
+    return axis, factors, returns
+
+
+def _latent_outcomes(model: LoadedModel, *, extent: float, resolution: int, seed: int):
+    """``latent_grid``'s maps and the success-fraction map (None when the domain declares no
+    ``succeeded``)."""
+    from gsd_bench.evaluator import behavior_outcomes
 
     dim = _latent_dim(model)
     axis = np.linspace(-extent, extent, resolution)
@@ -36,8 +43,10 @@ def latent_grid(model: LoadedModel, *, extent: float = 3.0, resolution: int = 51
     z = np.zeros((resolution * resolution, dim), dtype=np.float32)
     z[:, 0], z[:, 1] = z0.ravel(), z1.ravel()
     behaviors = model.method.behaviors_for_latents(z)
-    factors, returns, _ = rollout_pool(model.spec, behaviors, len(z), seed=seed, who=f"method {model.job.method!r}")
-    return axis, factors.reshape(resolution, resolution), returns.reshape(resolution, resolution)
+    factors, returns, _, success = behavior_outcomes(model.spec, behaviors, len(z), seed=seed,
+                                                     who=f"method {model.job.method!r}")
+    shape = (resolution, resolution)
+    return axis, factors.reshape(shape), returns.reshape(shape), None if success is None else success.reshape(shape)
 
 
 COLOR_RADIUS = 2.0
@@ -54,28 +63,32 @@ def latent_colors(z: np.ndarray, radius: float = COLOR_RADIUS) -> np.ndarray:
     return hsv_to_rgb(np.stack([hue, sat, np.full_like(hue, 0.9)], axis=1))
 
 
-def _draw_latent_map(fig, ax, model: LoadedModel, axis, factors, returns, min_return: float) -> None:
+def _draw_latent_map(fig, ax, model: LoadedModel, axis, factors, returns, min_return: float,
+                     success: np.ndarray | None = None) -> None:
+    """The latent → factor map; white where the behaviour fails the domain's ``succeeded`` test
+    in most of its episodes, or, for a domain without one, where its return is below ``min_return``."""
     plt = pyplot()
     cmap = plt.get_cmap("viridis").with_extremes(bad="white")
     lo, hi = model.spec.factor_range
-    shown = np.ma.masked_where(returns < min_return, factors)
+    failed_mask = (success < 0.5) if success is not None else (returns < min_return)
+    shown = np.ma.masked_where(failed_mask, factors)
     ext = (axis[0], axis[-1], axis[0], axis[-1])
     im = ax.imshow(shown, origin="lower", extent=ext, cmap=cmap, vmin=lo, vmax=hi, interpolation="nearest")
     fig.colorbar(im, ax=ax, label=f"factor ω ({model.spec.factor_name})")
     ax.set_xlabel("z₀")
     ax.set_ylabel("z₁")
-    failed = float(np.mean(returns < min_return))
+    why = "the task failed" if success is not None else f"return < {min_return:g}"
     ax.set_title(f"{model.job.method} on {model.job.domain}/{model.job.split} (seed {model.job.seed}): "
-                 f"latent → factor; white: return < {min_return:g} ({failed:.0%})", fontsize=9)
+                 f"latent → factor; white: {why} ({float(np.mean(failed_mask)):.0%})", fontsize=9)
 
 
 def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution: int = 51,
                 min_return: float = 0.5, seed: int = 0) -> Path:
     model = load_checkpoint(checkpoint)
-    axis, factors, returns = latent_grid(model, extent=extent, resolution=resolution, seed=seed)
+    axis, factors, returns, success = _latent_outcomes(model, extent=extent, resolution=resolution, seed=seed)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    _draw_latent_map(fig, ax, model, axis, factors, returns, min_return)
+    _draw_latent_map(fig, ax, model, axis, factors, returns, min_return, success)
     return save(fig, out)
 
 

@@ -75,6 +75,7 @@ SPEC = DomainSpec(
     make_expert=lambda omega, seed: FetchPickPlaceExpert(omega, seed),
     measure_factor=measure_factor,
     extra_metrics=extra_metrics,
+    succeeded=placed,
     notes=(
         "gymnasium-robotics FetchPickAndPlace model, table half-size y 0.35 -> 0.5 (MjSpec), "
         "actions x2, 20 substeps, 100 steps; reward -|x_block - x_target|, return over [-20, -5]; "

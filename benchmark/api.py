@@ -19,6 +19,9 @@ and, optionally,
   methods, for latent-space maps (one behaviour per row of z, shape (n, latent_dim));
 - ``diagnostics(self) -> dict[str, float]`` — training diagnostics stored in the run record
   (the online methods report the decoder's log q, its gain over the prior and GSD's λ);
+- ``population_twin(self) -> type | None`` — a class that trains several runs of this method
+  (seeds, numeric options) as one batched population (``gsd-bench sweep --population P``;
+  ``methods/population`` for the built-in online methods); None or absent: single runs only;
 - ``legacy_config: dict`` — for options added after records were made, the value that
   reproduces what runs did before the option existed (a sweep reads a key an old record's
   config lacks at this value when it checks whether the record is stale);

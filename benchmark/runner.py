@@ -204,6 +204,16 @@ def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
     return True
 
 
+def record_trained(job: JobSpec, out: Path, method: Any, *, fit_time: float, command: list[str] | None = None,
+                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Save, evaluate and record a method already trained for ``job`` — what ``run`` does after
+    ``fit`` — e.g. one member of a population (``gsd_bench.population``). ``extra``: keys added to
+    the record (never replacing a standard one), such as the population's provenance."""
+    spec, budget = validate(job)
+    saved = _save_model(method, job, job.checkpoint_dir(out))
+    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, extra=extra)
+
+
 @dataclass(frozen=True)
 class LoadedModel:
     """A trained method rebuilt from its checkpoint folder."""
@@ -269,7 +279,7 @@ def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
 
 
 def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
-                     rescore_of: str | None = None) -> dict[str, Any]:
+                     rescore_of: str | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
     if not (callable(getattr(behaviors, "act", None)) and callable(getattr(behaviors, "reset", None))):
@@ -307,6 +317,10 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
     }
     if rescore_of is not None:
         record["rescore_of"] = rescore_of
+    for key, value in (extra or {}).items():  # e.g. a population's provenance (record_trained)
+        if key in record:
+            raise ValueError(f"extra record key {key!r} would replace a standard one")
+        record[key] = value
     write_record(path or job.record_path(out), record)
     return record
 

@@ -252,6 +252,14 @@ class OnlineImitation:
         """The latent's dimension, from the config (``--set latent_dim=3`` included)."""
         return self.cfg.latent_dim
 
+    def population_twin(self) -> type | None:
+        """The class that trains several runs of this method as one batched population
+        (``methods/population``), or None: sweeps then run it as single runs. Exact class only —
+        a subclass that changes the maths has no twin until it names one."""
+        from gsd_bench.methods.population.methods import POPULATION_CLASSES
+
+        return POPULATION_CLASSES.get(type(self))
+
     def diagnostics(self) -> dict[str, float]:
         """What the record shows of training's inner state: the decoder's log q and its gain over
         the prior (nats), and for GSD λ at the end, its maximum and the constraint-violation rate."""

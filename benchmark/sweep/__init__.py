@@ -30,8 +30,9 @@ The rooms, each doing one job (lower ones never import higher ones):
 ``attempt``     ``Status`` and ``Attempt``: what one attempt at a job came to
 ``stale``       ``is_stale``: a record's stored config against its method's plan today
 ``jobs``        a job's files (``.running.json``, ``.failed.json``, locks) and whether it is done
-``worker``      ``execute``: one job in this process; the local worker process's loop
+``worker``      ``execute``: one job (or population) in this process; the local worker's loop
 ``backends``    ``LocalBackend`` (worker processes) and ``RayBackend``
+``population``  ``--population``: the queue's jobs grouped into batched populations
 ``driver``      ``sweep``: plan, run, resume, retry; ``SweepSummary`` and ``print_summary``
 ``cli``         ``add_parser`` and ``cmd_sweep``
 ==============  ==============================================================================

@@ -47,6 +47,9 @@ class Attempt(Mapping[str, Any]):
     """The machine that ran it (None when the backend, not the worker, reports the attempt)."""
     record: dict[str, Any] | None = field(default=None, repr=False)
     """The record written, for a backend whose driver writes it (Ray); else None."""
+    members: list[dict[str, Any]] | None = field(default=None, repr=False)
+    """For a population (``sweep --population``): each member job's own attempt, as wire data,
+    in the order of the population's jobs; the backend hands them to the driver one by one."""
 
     __hash__ = None  # a record inside: a value to read, not a key
 
@@ -64,13 +67,18 @@ class Attempt(Mapping[str, Any]):
     def without_record(self) -> Attempt:
         return dataclasses.replace(self, record=None) if self.record is not None else self
 
+    def member_attempts(self) -> list[Attempt]:
+        """A population attempt's per-member attempts (``members``)."""
+        return [Attempt.from_wire(m) for m in self.members or []]
+
     # ------------------------------------------------------------------------ between processes
 
     def to_wire(self) -> dict[str, Any]:
         """Plain data (the status as a plain string): what a worker sends back to its driver."""
         return {"status": self.status.value, "wall_time_s": self.wall_time_s, "error": self.error,
                 "traceback": self.traceback, "exit_code": self.exit_code, "host": self.host,
-                **({"record": self.record} if self.record is not None else {})}
+                **({"record": self.record} if self.record is not None else {}),
+                **({"members": self.members} if self.members is not None else {})}
 
     @classmethod
     def from_wire(cls, data: Mapping[str, Any]) -> Attempt:

@@ -34,6 +34,15 @@ class Pending:
     resume: bool
     started: float = field(default_factory=time.monotonic)
     force: bool = False
+    group: list[Pending] | None = None
+    """A population (``sweep --population``): its member jobs' own attempts, run as one task
+    (``job`` is the first member's); None for an ordinary job."""
+    device: str = "cpu"
+    """Where a population trains (``--device``)."""
+
+    def members(self) -> list[Pending]:
+        """The attempts this task stands for: the population's members, or itself."""
+        return self.group if self.group is not None else [self]
 
     def running_for(self) -> float:
         return time.monotonic() - self.started
@@ -77,8 +86,11 @@ class _Slot:
         self.ensure_started()
         self.task = task
         task.started = time.monotonic()
-        self.conn.send({"job_fields": asdict(task.job), "out": str(out), "resume": task.resume,
-                        "attempt": task.attempt, "force": task.force})
+        msg = {"job_fields": asdict(task.job), "out": str(out), "resume": task.resume,
+               "attempt": task.attempt, "force": task.force}
+        if task.group is not None:  # a population: only then the new keys (older workers never get them)
+            msg |= {"group": [asdict(p.job) for p in task.group], "device": task.device}
+        self.conn.send(msg)
 
     def kill(self) -> int | None:
         if self.proc is None:
@@ -155,14 +167,27 @@ class LocalBackend:
             if result is None and not s.proc.is_alive():
                 code = s.kill()
                 result = Attempt.failed(_describe_exit(code), exit_code=code, wall_time_s=s.task.running_for())
-            elif result is None and self.timeout_s and s.task.running_for() > self.timeout_s:
+            elif result is None and self.timeout_s and s.task.running_for() > self.timeout_s * len(s.task.members()):
+                # a population's task gets --timeout per member job it trains
+                limit = self.timeout_s * len(s.task.members())
                 code = s.kill()
-                result = Attempt.failed(f"timed out after {self.timeout_s:g} s (worker killed)", exit_code=code,
+                result = Attempt.failed(f"timed out after {limit:g} s (worker killed)", exit_code=code,
                                         wall_time_s=s.task.running_for())
             if result is not None:
-                finished.append((s.task, result))
+                finished += _per_member(s.task, result)
                 s.task = None
         return finished
+
+
+def _per_member(task: Pending, result: Attempt) -> list[tuple[Pending, Attempt]]:
+    """(attempt, result) per job: a population's result is split into its members' own (a
+    population that died or timed out failed for each of its members)."""
+    if task.group is None:
+        return [(task, result)]
+    members = result.member_attempts()
+    if len(members) != len(task.group):
+        members = [result.without_record()] * len(task.group)
+    return list(zip(task.group, members))
 
 
 # ----------------------------------------------------------------------------------------- ray
@@ -223,6 +248,8 @@ class RayBackend:
         return len(self.inflight)
 
     def submit(self, task: Pending) -> None:
+        if task.group is not None:
+            raise SweepError("--population runs on the local backend only (not yet on Ray)")
         task.started = time.monotonic()
         ref = self._remote.options(num_cpus=self.cpus, num_gpus=self.gpus).remote(
             asdict(task.job), str(self.out), resume=task.resume, attempt=task.attempt,

@@ -42,6 +42,11 @@ def add_parser(subparsers) -> None:
                    help="retries of a failed job (default: 1)")
     s.add_argument("--timeout", type=number_arg(float, 0, inclusive=False), metavar="SECONDS",
                    help="kill a job attempt running longer than this")
+    s.add_argument("--population", type=number_arg(int, 1, high=1024), default=1, metavar="P",
+                   help="train up to P jobs that differ only in seed as one batched population, each still "
+                        "with its own record (online methods ig, ig-con, ig-condist, gsd; default: 1)")
+    s.add_argument("--device", default="cpu",
+                   help="where populations train: cpu, cuda or cuda:<index> (default: cpu; recorded per record)")
     s.add_argument("--force", action="store_true",
                    help="re-run finished jobs too, from scratch (after changing code or presets)")
     s.add_argument("--dry-run", action="store_true", help="print the plan (run / resume / skip) and exit")
@@ -60,17 +65,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise argparse.ArgumentTypeError(f"{name} lists nothing")
     jobs = expand_grid(methods, domains, splits, args.seeds, args.budget, parse_overrides(args.set, methods))
     check_jobs(jobs)
+    if args.device != "cpu":
+        from gsd_bench.population import PopulationJobError, check_device
+
+        try:
+            check_device(args.device)
+        except PopulationJobError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from exc
     out = Path(args.out)
     if args.dry_run:
         for job in jobs:
             state = "run" if args.force else (
                 "skip" if is_finished(job, out) else ("resume" if should_resume(job, out) else "run"))
             print(f"{state:6} {job_label(job)}  key {job.key()}  → {job.record_path(out)}")
+        if args.population > 1:
+            from gsd_bench.population import group_jobs
+
+            todo = [j for j in jobs if args.force or not is_finished(j, out)]
+            for group in group_jobs(todo, args.population):
+                if len(group) > 1:
+                    print(f"population of {len(group)} on {args.device}: " + ", ".join(job_label(j) for j in group))
         return 0
     try:
         summary = sweep(jobs, out, backend=args.backend, workers=args.workers, retries=args.retries,
                         cpus_per_job=args.cpus_per_job, gpus_per_job=args.gpus_per_job, address=args.address,
-                        timeout_s=args.timeout, progress=not args.no_progress, force=args.force)
+                        timeout_s=args.timeout, progress=not args.no_progress, force=args.force,
+                        population=args.population, device=args.device)
     except SweepError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from exc
     print_summary(summary)

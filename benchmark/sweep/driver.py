@@ -88,21 +88,35 @@ def sweep(
     timeout_s: float | None = None,
     progress: bool = True,
     force: bool = False,
+    population: int = 1,
+    device: str = "cpu",
 ) -> SweepSummary:
     """Run every unfinished job of ``jobs`` into ``out``; returns what happened to each.
 
     ``force`` re-runs finished jobs too, from scratch. A record's ``job_key`` covers the job's spec;
     a record whose stored config differs from the one its method would use now (a changed preset)
     counts as unfinished too (see ``is_stale``). Code changes are covered by neither: re-run with
-    ``force`` after changing code that alters numbers."""
+    ``force`` after changing code that alters numbers.
+
+    ``population`` > 1 trains up to that many jobs that differ only in seed (and numeric
+    options) as one batched population on ``device`` (``gsd_bench.sweep.population``); every job
+    still gets its own record, outcome, retries and checkpoint, as without it."""
     from gsd_bench.runner import check_writable
 
     out = Path(out).resolve()
     check_writable(out)
     if retries < 0:
         raise SweepError("--retries must be ≥ 0")
+    if population < 1:
+        raise SweepError("--population must be ≥ 1")
+    if population > 1 and backend != "local":
+        raise SweepError("--population runs on the local backend only (not yet on Ray)")
     t0 = time.perf_counter()
     outcomes, queue = _plan(jobs, out, force=force)
+    if population > 1:
+        from gsd_bench.sweep.population import group_pending
+
+        queue = group_pending(queue, population, device=device)
     slots = 0
     if queue:
         runner = make_backend(backend, out, workers=workers, n_jobs=len(queue), cpus_per_job=cpus_per_job,
@@ -161,8 +175,10 @@ def _drive(queue: deque[Pending], outcomes: dict[str, JobOutcome], out: Path, re
             while queue and backend.has_room():
                 task = queue.popleft()
                 # --force starts over on the first attempt; a retry resumes what that attempt saved
-                task.resume = should_resume(task.job, out) and not (force and task.attempt == 1)
-                outcomes[task.job.key()].resumed |= task.resume
+                for member in task.members():  # a population's member jobs, or the job itself
+                    member.resume = should_resume(member.job, out) and not (force and member.attempt == 1)
+                    outcomes[member.job.key()].resumed |= member.resume
+                task.resume = any(m.resume for m in task.members())
                 backend.submit(task)
             bar.update(bar_id, description=describe())
             for task, result in backend.wait():

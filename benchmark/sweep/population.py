@@ -1,0 +1,37 @@
+"""``sweep --population P``: a sweep's jobs in populations, and one population run by a worker.
+
+``group_pending`` turns the planned queue into tasks of up to P member jobs that can share one
+population (``gsd_bench.population.group_jobs``: same method, domain, split and budget; configs
+that differ only in per-member options; a method with a population twin). A task of one job is an
+ordinary job. ``worker.execute_population`` is what a worker runs for a population task: it takes
+every member's lock, leaves out members that another sweep is running (busy) or that have finished
+(skipped), trains the rest as one population (``gsd_bench.population.run_population``) and
+reports one attempt per member, so the driver retries, records failures and prints progress per
+job exactly as without ``--population``. Records, job keys and checkpoint folders are the
+members' own (a member retried alone resumes from its own checkpoint as an ordinary run).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from gsd_bench.sweep.backends import Pending
+
+
+def group_pending(queue: deque[Pending], size: int, *, device: str = "cpu") -> deque[Pending]:
+    """The queue with its jobs in population tasks of at most ``size`` members (order kept)."""
+    from gsd_bench.population import group_jobs
+
+    if size <= 1:
+        return queue
+    by_key = {p.job.key(): p for p in queue}
+    out: deque[Pending] = deque()
+    for jobs in group_jobs([p.job for p in queue], size):
+        members = [by_key[j.key()] for j in jobs]
+        if len(members) == 1:
+            out.append(members[0])
+        else:
+            first = members[0]
+            out.append(Pending(job=first.job, attempt=first.attempt, resume=False, force=first.force,
+                               group=members, device=device))
+    return out

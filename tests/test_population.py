@@ -1,0 +1,462 @@
+"""Population training (docs/population.md): P members of one online method as one batched
+computation, each member's numbers those of its own single run.
+
+Equivalence is asserted bit for bit (``torch.equal`` on every network tensor, ``==`` on every
+record number), for P = 1 against today's single run and for P = 3 against each member alone in
+a P = 1 population, on CPU. Budgets are tiny (a few 500-step iterations); the building blocks are
+checked on their own first.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from gsd_bench import demos as demos_mod
+from gsd_bench.api import Budget
+from gsd_bench.domains import get_domain
+from gsd_bench.methods.blocks import mlp
+from gsd_bench.methods.constraints import relevance_delta
+from gsd_bench.methods.population import PER_MEMBER, PopulationError, PopulationOnline, population_class
+from gsd_bench.methods.population import elementwise, objectives
+from gsd_bench.methods.population.ensemble import EnsembleGaussianPolicy, EnsembleMLP
+from gsd_bench.methods.population.envs import MemberEnvs
+from gsd_bench.methods.population.optim import MemberAdam, MemberRandom, clip_grad_norm_members
+from gsd_bench.methods.ppo import GaussianPolicy, PPOConfig, make_optimizer
+from gsd_bench.plugins import make_method
+from gsd_bench.population import can_share, group_jobs, run_population
+from gsd_bench.runner import JobSpec, make_task, run
+
+FAST = {"bc_warmstart_steps": "50", "update_interval": "500"}
+NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
+           "factor_spread", "diagnostics", "env_steps", "config", "job_key", "overrides")
+
+
+class Interrupt(RuntimeError):
+    pass
+
+
+def _model_tensors(record_dir, record) -> dict[str, torch.Tensor]:
+    from safetensors.torch import load_file
+
+    return load_file(str(record_dir / record["checkpoint"] / "model.safetensors"))
+
+
+def _same_models(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def _same_numbers(a: dict, b: dict) -> list[str]:
+    return [k for k in NUMBERS if a[k] != b[k]]
+
+
+def _task(domain: str = "pointmaze", split: str = "extrapolation"):
+    spec = get_domain(domain)
+    train, val = demos_mod.load(domain).split(split)
+    return make_task(spec, split, val), train
+
+
+def _members(method: str, overrides: list[dict[str, str]]):
+    out = []
+    for o in overrides:
+        m = make_method(method)
+        m.set_overrides({**FAST, **o})
+        out.append(m)
+    return out
+
+
+def _fit_population(method, seeds, overrides=None, *, domain="pointmaze", steps=1000, **kwargs):
+    task, train = _task(domain)
+    members = _members(method, overrides or [{}] * len(seeds))
+    population_class(members[0])(members, seeds, **kwargs).fit(task, train, budget=Budget(
+        tier="smoke", env_steps=steps, pool_size=10))
+    return members
+
+
+def _nets_equal(a, b) -> list[str]:
+    return [f"{name}.{k}" for name in a.nets for k, v in a.nets[name].state_dict().items()
+            if not torch.equal(v, b.nets[name].state_dict()[k])]
+
+
+# ------------------------------------------------------------------------------ building blocks
+@pytest.mark.parametrize("n", [7, 31, 32, 33, 500, 1000])
+def test_member_wise_sigmoid_and_softplus_equal_each_members_own(n):
+    # the plain ops are not member-exact here (vectorised body vs scalar tail): these must be
+    torch.manual_seed(0)
+    x = (torch.randn(3, n, 1) * 4).requires_grad_(True)
+    for fn, plain in ((elementwise.sigmoid, torch.sigmoid), (elementwise.softplus, nn.functional.softplus)):
+        y = fn(x)
+        g = torch.randn_like(y)
+        (gx,) = torch.autograd.grad(y, x, g)
+        for k in range(3):
+            xk = x.detach()[k].clone().requires_grad_(True)
+            yk = plain(xk)
+            (gk,) = torch.autograd.grad(yk, xk, g[k])
+            assert torch.equal(y[k], yk) and torch.equal(gx[k], gk), (fn.__name__, n, k)
+
+
+def test_member_wise_sigmoid_second_order_equals_each_members_own():
+    torch.manual_seed(1)
+    x = torch.randn(3, 45, 1).requires_grad_(True)
+    w = torch.randn(3, 45, 1)
+    (g,) = torch.autograd.grad((elementwise.sigmoid(x) * w).sum(), x, create_graph=True)
+    (gg,) = torch.autograd.grad(g.pow(2).sum(), x)
+    for k in range(3):
+        xk = x.detach()[k].clone().requires_grad_(True)
+        (g1,) = torch.autograd.grad((torch.sigmoid(xk) * w[k]).sum(), xk, create_graph=True)
+        (gg1,) = torch.autograd.grad(g1.pow(2).sum(), xk)
+        assert torch.equal(g[k], g1) and torch.equal(gg[k], gg1)
+
+
+def test_member_adam_and_clipping_equal_single_optimisers():
+    # three single-run policy/value pairs with PPO's optimiser and clip, against their stacked twin
+    torch.manual_seed(0)
+    low, high = -np.ones(2), np.ones(2)
+    cfg = PPOConfig(policy_weight_decay=1e-4)
+    pols = [GaussianPolicy(5, 2, (16, 16), low, high, -0.5) for _ in range(3)]
+    vals = [mlp(5, (16, 16), 1) for _ in range(3)]
+    opts = [make_optimizer(p, v, cfg) for p, v in zip(pols, vals)]
+    stacked_pol, stacked_val = EnsembleGaussianPolicy(pols), EnsembleMLP(vals)
+    stacked_of = {}
+    for ens, mods in ((stacked_pol, pols), (stacked_val, vals)):
+        mine = dict(ens.named_parameters())
+        for m in mods:
+            stacked_of.update({id(p): mine[n] for n, p in m.named_parameters()})
+    pop_opt = MemberAdam.like(opts, stacked_of)
+    params = [stacked_of[id(p)] for g in opts[0].param_groups for p in g["params"]]
+    max_norm = torch.tensor([0.5, 0.5, 0.5])
+    for step in range(4):
+        x = torch.randn(3, 37, 5)
+        loss = stacked_pol.mean(x).pow(2).mean((1, 2)) + stacked_val(x).pow(2).mean((1, 2))
+        pop_opt.zero_grad()
+        loss.sum().backward()
+        clip_grad_norm_members(params, max_norm)
+        pop_opt.step()
+        for k in range(3):
+            single = pols[k].mean(x[k]).pow(2).mean() + vals[k](x[k]).pow(2).mean()
+            opts[k].zero_grad(set_to_none=True)
+            single.backward()
+            nn.utils.clip_grad_norm_([p for g in opts[k].param_groups for p in g["params"]], 0.5)
+            opts[k].step()
+    for k in range(3):
+        for name, p in pols[k].named_parameters():
+            assert torch.equal(dict(stacked_pol.named_parameters())[name][k], p), name
+        for name, p in vals[k].named_parameters():
+            assert torch.equal(dict(stacked_val.named_parameters())[name][k], p), name
+
+
+@pytest.mark.parametrize("domain", ["pointmaze", "drivelaneshift", "halfcheetah"])
+def test_member_envs_are_each_members_own_env(domain):
+    spec = get_domain(domain)
+    members, copies, seeds = 3, 4, [11, 12, 13]
+    env = MemberEnvs(spec.make_env, members, copies, seeds)
+    own = [spec.make_env(copies, s) for s in seeds]
+    assert env.mode in ("one", "state")  # batched, not P separate simulators
+    rng = np.random.default_rng(0)
+    reset_seeds = [101, 102, 103]
+    obs = env.reset(reset_seeds)
+    mine = [e.reset(seed=s)[0] for e, s in zip(own, reset_seeds)]
+    assert np.array_equal(obs, np.concatenate(mine))
+    for _ in range(min(spec.horizon, 30)):
+        act = rng.uniform(spec.action_low, spec.action_high, (members * copies, spec.act_dim)).astype(np.float32)
+        obs = env.step(act)
+        mine = [e.step(act[k * copies:(k + 1) * copies])[0] for k, e in enumerate(own)]
+        assert np.array_equal(obs, np.concatenate(mine))
+
+
+# ------------------------------------------------------------------------------ equivalence
+def test_p1_population_record_is_the_single_run_record(tmp_path):
+    job = JobSpec(method="gsd", budget="smoke", seed=3, overrides=FAST)
+    single = run(job, tmp_path / "single", progress=False)
+    (member,) = run_population([job], tmp_path / "pop")
+    assert not _same_numbers(single, member)
+    assert _same_models(_model_tensors(tmp_path / "single", single), _model_tensors(tmp_path / "pop", member))
+    assert member["device"] == "cpu" and member["population"]["size"] == 1
+    assert (tmp_path / "pop" / "pointmaze/extrapolation/gsd/seed3.json").exists()
+
+
+@pytest.mark.parametrize("method", ["ig", "ig-con", "ig-condist", "gsd"])
+def test_p3_members_equal_members_alone(method):
+    # member k of a 3-member population against a 1-member population of its own: every
+    # network tensor and every diagnostic equal (PointMaze, 2 iterations of 20 copies)
+    together = _fit_population(method, [0, 1, 2])
+    for k, seed in enumerate([0, 1, 2]):
+        (alone,) = _fit_population(method, [seed])
+        assert not _nets_equal(together[k], alone), (method, k, _nets_equal(together[k], alone))
+        assert together[k].trace.summary() == alone.trace.summary()
+    assert _nets_equal(together[0], together[1])  # and the members did differ
+
+
+def test_p3_members_equal_single_runs_on_drivelaneshift():
+    # obs normalisation (authors' clip), decoder gradient clipping, policy weight decay, PPOBC
+    task, train = _task("drivelaneshift")
+    budget = Budget(tier="smoke", env_steps=2000, pool_size=10)
+    overrides = {"bc_warmstart_steps": "30", "update_interval": "1000"}
+    members = []
+    for _ in range(3):
+        m = make_method("gsd")
+        m.set_overrides(overrides)
+        members.append(m)
+    population_class(members[0])(members, [5, 6, 7]).fit(task, train, budget=budget)
+    for k, seed in enumerate([5, 6, 7]):
+        single = make_method("gsd")
+        single.set_overrides(overrides)
+        single.fit(task, train, budget=budget, seed=seed)
+        assert not _nets_equal(members[k], single), k
+
+
+def test_p3_members_equal_single_runs_on_halfcheetah():
+    # member-seeded resets of one batched MuJoCo simulator (one copy per member, 2 iterations)
+    task, train = _task("halfcheetah")
+    budget = Budget(tier="smoke", env_steps=2000, pool_size=10)
+    overrides = {"bc_warmstart_steps": "30", "update_interval": "1000", "ppo_epochs": "2"}
+    members = []
+    for _ in range(3):
+        m = make_method("gsd")
+        m.set_overrides(overrides)
+        members.append(m)
+    population_class(members[0])(members, [0, 1, 2]).fit(task, train, budget=budget)
+    for k in range(3):
+        single = make_method("gsd")
+        single.set_overrides(overrides)
+        single.fit(task, train, budget=budget, seed=k)
+        assert not _nets_equal(members[k], single), k
+
+
+def test_the_fast_path_stays_within_round_off_of_the_exact_one():
+    # exact=False (the CUDA default): one baddbmm for one-output layers too, which is not
+    # member-exact on CPU; after one iteration every tensor is within 1e-5 of the exact run's
+    exact = _fit_population("gsd", [0, 1], steps=500)
+    fast = _fit_population("gsd", [0, 1], steps=500, exact=False)
+    for a, b in zip(exact, fast):
+        for name in a.nets:
+            for k, v in a.nets[name].state_dict().items():
+                assert torch.allclose(v, b.nets[name].state_dict()[k], rtol=0, atol=1e-5), (name, k)
+
+
+def test_population_mixing_lambda_c_gives_each_member_its_own_loss():
+    # one population, two λ_C values (and a λ_I): each member ends exactly as its own single run
+    task, train = _task()
+    budget = Budget(tier="smoke", env_steps=1000, pool_size=10)
+    settings = [{"lambda_c": "0.2"}, {"lambda_c": "5.0", "lambda_i": "0.8"}]
+    members = _members("gsd", settings)
+    population_class(members[0])(members, [4, 4]).fit(task, train, budget=budget)
+    for k, o in enumerate(settings):
+        (single,) = _members("gsd", [o])
+        single.fit(task, train, budget=budget, seed=4)
+        assert not _nets_equal(members[k], single), k
+        assert members[k].trace.summary() == single.trace.summary()
+    assert _nets_equal(members[0], members[1])  # same seed, different λ_C: different training
+
+
+def test_the_constraint_step_uses_each_members_lambda_c():
+    # the batched δ of Eq. 2 against the single-run formula with each member's own λ_C
+    torch.manual_seed(0)
+    f, f_next, dist, latent = (torch.rand(2, 40) for _ in range(4))
+    lambda_c = objectives.column([0.5, 3.0])
+    delta = relevance_delta(f, f_next, dist, latent, lambda_c, "squared")
+    for k, lc in enumerate([0.5, 3.0]):
+        assert torch.equal(delta[k], relevance_delta(f[k], f_next[k], dist[k], latent[k], lc, "squared"))
+    assert not torch.equal(delta[0], delta[1])
+
+
+# ------------------------------------------------------------------------------ independence
+def test_perturbing_member_0_leaves_member_1_bit_for_bit():
+    # member 0 with another seed and another λ_C (its data, draws and losses all change): member 1
+    # ends with exactly the same parameters
+    base = _fit_population("gsd", [0, 1])
+    other = _fit_population("gsd", [9, 1], [{"lambda_c": "4.0"}, {}])
+    assert not _nets_equal(base[1], other[1])
+    assert _nets_equal(base[0], other[0])
+
+
+def test_perturbing_member_0s_batch_leaves_member_1s_update_bit_for_bit():
+    # one PPO update and one discriminator step on a two-member batch, then the same with member
+    # 0's samples replaced by noise: member 1's parameters are identical, member 0's are not
+    def ppo_once(x):
+        torch.manual_seed(0)
+        low, high = -np.ones(2), np.ones(2)
+        cfg = PPOConfig()
+        pols = [GaussianPolicy(4, 2, (16, 16), low, high, -0.5) for _ in range(2)]
+        vals = [mlp(4, (16, 16), 1) for _ in range(2)]
+        opts = [make_optimizer(p, v, cfg) for p, v in zip(pols, vals)]
+        pol, val = EnsembleGaussianPolicy(pols), EnsembleMLP(vals)
+        stacked_of = {}
+        for ens, mods in ((pol, pols), (val, vals)):
+            mine = dict(ens.named_parameters())
+            for m in mods:
+                stacked_of.update({id(p): mine[n] for n, p in m.named_parameters()})
+        opt = MemberAdam.like(opts, stacked_of)
+        c = objectives.PPOValues(clip_low=objectives.column([0.8] * 2), clip_high=objectives.column([1.2] * 2),
+                                 clip=objectives.column([0.2] * 2), value_coef=objectives.column([0.5] * 2),
+                                 entropy_coef=objectives.column([1e-4] * 2), max_grad_norm=objectives.column([0.5] * 2))
+        g = torch.Generator().manual_seed(1)
+        raw, adv, ret = (torch.randn(2, 64, 2, generator=g), torch.randn(2, 64, generator=g),
+                         torch.randn(2, 64, generator=g))
+        objectives.ppo_update(pol, val, opt, [stacked_of[id(p)] for gr in opts[0].param_groups for p in gr["params"]],
+                              x=x, raw=raw, advantages=adv, returns=ret, c=c, epochs=2, minibatch_size=32,
+                              rng=MemberRandom([3, 4]), bc=None, rl_weight=objectives.column([1.0] * 2),
+                              rl_is_one=[True, True])
+        return [t.detach().clone() for t in list(pol.parameters()) + list(val.parameters())]
+
+    x = torch.randn(2, 64, 4, generator=torch.Generator().manual_seed(2))
+    perturbed = x.clone()
+    perturbed[0] = torch.randn(64, 4) * 5
+    a, b = ppo_once(x), ppo_once(perturbed)
+    assert all(torch.equal(p[1], q[1]) for p, q in zip(a, b))
+    assert not all(torch.equal(p[0], q[0]) for p, q in zip(a, b))
+
+
+# ------------------------------------------------------------------------------ resume
+def test_killed_population_resumes_with_the_same_numbers(tmp_path, monkeypatch):
+    jobs = [JobSpec(method="ig-condist", budget="smoke", seed=s, overrides={**FAST, "checkpoint_every": "2"})
+            for s in (0, 1)]
+    straight = run_population(jobs, tmp_path / "a")
+
+    def kill(population, iteration):
+        if iteration == 5:
+            raise Interrupt("killed")
+
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(kill))
+    with pytest.raises(Interrupt):
+        run_population(jobs, tmp_path / "b")
+    seen = []
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(lambda p, it: seen.append(it)))
+    resumed = run_population(jobs, tmp_path / "b", resume=True)
+    assert seen[0] == 5 and seen[-1] == 8  # continued after the iteration-4 checkpoint
+    for a, b in zip(straight, resumed):
+        assert not _same_numbers(a, b)
+        assert _same_models(_model_tensors(tmp_path / "a", a), _model_tensors(tmp_path / "b", b))
+
+
+def test_a_killed_populations_member_resumes_alone_as_a_single_run(tmp_path, monkeypatch):
+    # each member's checkpoint folder holds an ordinary single-run state: a sweep without
+    # --population (or a retry) continues a member on its own, to its single run's numbers
+    overrides = {**FAST, "checkpoint_every": "2"}
+    jobs = [JobSpec(method="gsd", budget="smoke", seed=s, overrides=overrides) for s in (2, 3)]
+    straight = run(jobs[1], tmp_path / "a", progress=False)
+
+    def kill(population, iteration):
+        if iteration == 4:
+            raise Interrupt("killed")
+
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(kill))
+    with pytest.raises(Interrupt):
+        run_population(jobs, tmp_path / "b")
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", None)
+    state = torch.load(jobs[1].checkpoint_dir(tmp_path / "b") / "train_state.pt", weights_only=True)
+    assert state["iteration"] == 4
+    resumed = run(jobs[1], tmp_path / "b", resume=True, progress=False)
+    assert not _same_numbers(straight, resumed)
+
+
+def test_members_saved_at_different_iterations_start_over_together(tmp_path, monkeypatch):
+    # member 0 has a single-run state (iteration 2), member 1 none: they cannot be batched from
+    # there, so both start from scratch — and still end with their single runs' numbers
+    overrides = {**FAST, "checkpoint_every": "2"}
+    jobs = [JobSpec(method="ig", budget="smoke", seed=s, overrides=overrides) for s in (5, 6)]
+
+    def kill(method, iteration):
+        if iteration == 3:
+            raise Interrupt("killed")
+
+    from gsd_bench.methods.online import OnlineImitation
+
+    monkeypatch.setattr(OnlineImitation, "iteration_hook", staticmethod(kill))
+    with pytest.raises(Interrupt):
+        run(jobs[0], tmp_path / "b", progress=False)
+    monkeypatch.setattr(OnlineImitation, "iteration_hook", None)
+    seen = []
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(lambda p, it: seen.append(it)))
+    together = run_population(jobs, tmp_path / "b", resume=True)
+    assert seen[0] == 1
+    for job, rec in zip(jobs, together):
+        assert not _same_numbers(run(job, tmp_path / "a", progress=False), rec)
+
+
+# ------------------------------------------------------------------------------ what can share
+def test_members_that_differ_in_a_shape_are_refused_naming_the_option():
+    task, train = _task()
+    members = _members("gsd", [{}, {"hidden": "32,32"}])
+    with pytest.raises(PopulationError, match="hidden"):
+        population_class(members[0])(members, [0, 1]).fit(task, train, budget=Budget(tier="smoke", env_steps=500,
+                                                                                         pool_size=10))
+
+
+def test_methods_without_a_twin_are_refused():
+    with pytest.raises(PopulationError, match="ig-lipz"):
+        population_class(make_method("ig-lipz"))
+
+
+def test_per_member_options_are_float_fields():
+    cfg = make_method("gsd").Config
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cfg)
+    for f in dataclasses.fields(cfg):
+        if f.name in PER_MEMBER:
+            assert hints[f.name] in (float, float | None), f.name
+
+
+def test_grouping_keeps_seeds_of_one_config_together():
+    jobs = [JobSpec(method=m, budget="smoke", seed=s) for m in ("gsd", "ig-lipz") for s in range(5)]
+    jobs.append(JobSpec(method="gsd", budget="quick", seed=0))
+    jobs.append(JobSpec(method="gsd", budget="smoke", seed=9, overrides={"lambda_c": "2.0"}))
+    jobs.append(JobSpec(method="gsd", budget="smoke", seed=10, overrides={"hidden": "32,32"}))
+    groups = group_jobs(jobs, 3)
+    sizes = [(g[0].method, g[0].budget, len(g)) for g in groups]
+    assert sizes[:2] == [("gsd", "smoke", 3), ("gsd", "smoke", 2)]
+    assert all(n == 1 for m, _, n in sizes if m == "ig-lipz")
+    assert ("gsd", "quick", 1) in sizes
+    assert can_share(jobs[0], jobs[-2]) and not can_share(jobs[0], jobs[-1])
+
+
+# ------------------------------------------------------------------------------ sweeps
+@pytest.mark.slow
+def test_sweep_with_population_writes_the_records_a_plain_sweep_writes(tmp_path):
+    from gsd_bench.sweep import sweep
+
+    jobs = [JobSpec(method=m, budget="smoke", seed=s, overrides=dict(FAST) if m == "gsd" else {})
+            for m in ("gsd", "bc") for s in range(3)]
+    plain = sweep(jobs, tmp_path / "plain", workers=1, progress=False)
+    pop = sweep(jobs, tmp_path / "pop", workers=1, progress=False, population=2)
+    assert len(plain.done) == len(pop.done) == 6
+    for job in jobs:
+        a = json.loads(job.record_path(tmp_path / "plain").read_text())
+        b = json.loads(job.record_path(tmp_path / "pop").read_text())
+        assert not _same_numbers(a, b), job
+        assert ("population" in b) == (job.method == "gsd" and job.seed < 2)  # seeds 0-1 together; 2 alone
+    again = sweep(jobs, tmp_path / "pop", workers=1, progress=False, population=2)
+    assert len(again.skipped) == 6
+
+
+def test_cuda_device_is_refused_without_cuda(tmp_path):
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    from gsd_bench.population import PopulationJobError
+
+    with pytest.raises(PopulationJobError, match="CUDA"):
+        run_population([JobSpec(method="gsd", budget="smoke")], tmp_path, device="cuda")
+
+
+def test_math_constants_are_cast_from_the_single_runs_double():
+    # (1 − λ_I) computed in double then cast, as ``x * python_float`` casts: not 1 − float32(λ_I)
+    assert objectives.column([1.0 - 0.9]).item() == torch.tensor(1.0 - 0.9, dtype=torch.float32).item()
+    assert math.isclose(objectives.column([0.99 * 0.97]).item(), 0.99 * 0.97, rel_tol=1e-7)
+
+
+def test_the_runner_finds_twins_through_the_method_and_agrees_on_the_state_file():
+    import gsd_bench.population as pop
+    from gsd_bench.methods.population.methods import POPULATION_CLASSES
+
+    for single, twin in POPULATION_CLASSES.items():
+        assert pop.twin(single()) is twin and twin.state_file == pop.STATE_FILE
+    # a subclass that changes the maths (the Lipschitz variants) names no twin, so it runs alone
+    assert pop.twin(make_method("ig-lipz")) is None and not pop.supports("ig-lipz")
+    assert pop.twin(make_method("bc")) is None

@@ -1,5 +1,6 @@
-"""TableTennis: ball flight against closed forms, the success detector on hand-made tracks, the
-App. E.2 metrics on hand-made values, determinism, and the scripted expert."""
+"""TableTennis: ball flight against closed forms and against the expert's model, the arm's motor,
+the success detector on hand-made tracks, the App. E.2 metrics on hand-made values, determinism,
+and the scripted expert's precision."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ pytest.importorskip("pybullet")
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from gsd_bench.domains.tabletennis import SPEC, command_for, measure_factor, pool_metrics  # noqa: E402
-from gsd_bench.domains.tabletennis.ball import (  # noqa: E402
-    BALL_MASS, DRAG_K, GRAVITY, TABLE_RESTITUTION, TABLE_Z, BALL_RADIUS,
+from gsd_bench.domains.tabletennis import (  # noqa: E402
+    CALIBRATION, FACTOR_RANGE, SPEC, command_for, measure_factor, pool_metrics,
 )
-from gsd_bench.domains.tabletennis.env import TableTennisEnv  # noqa: E402
+from gsd_bench.domains.tabletennis import calibration  # noqa: E402
+from gsd_bench.domains.tabletennis import expert as tt_expert  # noqa: E402
+from gsd_bench.domains.tabletennis.ball import (  # noqa: E402
+    BALL_MASS, CONTROL_DT, DRAG_K, GRAVITY, TABLE_RESTITUTION, TABLE_Z, BALL_RADIUS, flight,
+)
+from gsd_bench.domains.tabletennis.env import ARM_JOINTS, TableTennisEnv  # noqa: E402
 from gsd_bench.evaluator import rollout_pool  # noqa: E402
 from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics  # noqa: E402
 from gsd_bench.domains.tabletennis.success import (  # noqa: E402
@@ -22,6 +27,7 @@ from gsd_bench.domains.tabletennis.success import (  # noqa: E402
 )
 from gsd_bench.metrics import KNN_FLOOR  # noqa: E402
 from gsd_bench.rollout import collect  # noqa: E402
+from gsd_bench.splits import intervals  # noqa: E402
 from gsd_bench.types import Rollout  # noqa: E402
 
 
@@ -141,15 +147,102 @@ def test_a_still_arm_returns_nothing():
     assert ro.returns.sum() == 0 and np.all(measure_factor(ro) == NO_RETURN_HEIGHT)
 
 
-def test_expert_returns_every_style_and_height_grows_with_the_command():
-    # given commands from push to lob, when the expert strokes, then the returns succeed and rise
-    cmd = command_for(np.linspace(1.25, 1.85, 4))
-    ro = collect(TableTennisEnv(len(cmd), 0), SPEC.make_expert(cmd, 0), horizon=SPEC.horizon, act_dim=7,
-                 action_low=SPEC.action_low, action_high=SPEC.action_high, seed=0)
+def _still_tracks(n: int, seed: int, steps: int):
+    """(env, noisy observed ball (n, steps + 1, 3), true ball (n, steps + 1, 3)) of a still arm."""
+    env = TableTennisEnv(n, 0)
+    obs, info = env.reset(seed=seed)
+    seen, true = [obs[:, 7:]], [info["ball_pos"]]
+    for _ in range(steps):
+        obs, _, info = env.step(np.zeros((n, 7)))
+        seen.append(obs[:, 7:])
+        true.append(info["ball_pos"])
+    return env, np.stack(seen, axis=1).astype(np.float64), np.stack(true, axis=1)
+
+
+def test_the_flight_model_is_bullets_ball_through_the_bounce():
+    # given launches whose bounces fall at different phases of the 2 ms physics step, when the
+    # env flies them and the model integrates the same launches, then the tracks agree to round-off
+    # (with Bullet's default contact settings the bounce's restitution scattered by ±0.04)
+    env, _, true = _still_tracks(8, 11, 70)
+    pos, vel = env.launch_state()
+    model, _ = flight(pos, vel, 70 * 5)
+    assert true[:, :, 2].min() < TABLE_Z + BALL_RADIUS + 0.01  # the tracks do include the bounce
+    np.testing.assert_allclose(true, model[:, ::5], atol=1e-9)
+
+
+def test_a_constant_action_moves_the_joints_at_its_rate():
+    # given a constant joint displacement per step, after a two-step transient each step moves the
+    # joints by exactly that, and the joints end each step still moving at its rate (the motor
+    # target moves with the feed-forward: no saw-tooth within the step)
+    env = TableTennisEnv(1, 0)
+    obs, _ = env.reset(seed=0)
+    a = np.array([[0.03, 0.03, 0.03, -0.03, 0.03, 0.03, 0.03]])
+    q = [obs[0, :7].astype(np.float64)]
+    for _ in range(6):
+        obs, _, _ = env.step(a)
+        q.append(obs[0, :7].astype(np.float64))
+    np.testing.assert_allclose(np.diff(q, axis=0)[3:], np.repeat(a, 3, axis=0), atol=1e-4)
+    cl = env._clients[0]
+    velocity = np.array([s[1] for s in cl.c.getJointStates(cl.arms[0], ARM_JOINTS)])
+    np.testing.assert_allclose(velocity, a[0] / CONTROL_DT, rtol=5e-3)
+
+
+def test_the_closed_loop_refit_predicts_the_hit_better():
+    # given a still arm's noisy ball observations, when the expert re-estimates the launch just
+    # before its swing from every observation before the bounce, then it predicts where and when
+    # the ball crosses the striking plane far better than its first estimate from 16 observations
+    _, seen, true = _still_tracks(16, 5, 80)
+    k = np.argmax(true[:, :, 0] <= tt_expert.X_HIT, axis=1)
+    rows = np.arange(len(k))
+    f = (true[rows, k - 1, 0] - tt_expert.X_HIT) / (true[rows, k - 1, 0] - true[rows, k, 0])
+    z_true, k_true = true[rows, k - 1, 2] + f * (true[rows, k, 2] - true[rows, k - 1, 2]), k - 1 + f
+    pos, vel = tt_expert.fit_launch(seen[:, :tt_expert.WATCH + 1])
+    k0, p0, _ = tt_expert.predict_hit(pos, vel, 150)
+    k1, p1, _ = tt_expert.predict_hit(*tt_expert.refit(seen[:, :59], pos, vel), 150)
+    assert np.abs(p1[:, 2] - z_true).max() < 0.004
+    assert np.abs(k1 - k_true).max() < 0.25  # 2.5 ms
+    assert np.abs(k1 - k_true).max() < 0.5 * np.abs(k0 - k_true).max()
+
+
+def test_the_calibration_covers_omega_and_is_monotone():
+    cmd, measured = map(np.asarray, CALIBRATION)
+    assert cmd.shape == measured.shape and np.all(np.diff(cmd) > 0) and np.all(np.diff(measured) > 0)
+    assert measured[0] < FACTOR_RANGE[0] and measured[-1] > FACTOR_RANGE[1]  # no clamped command in Ω
+    np.testing.assert_allclose(np.interp(command_for(measured), cmd, measured), measured)
+
+
+@pytest.mark.slow
+def test_the_stored_calibration_is_what_the_sweep_measures():
+    assert calibration.table() == CALIBRATION
+
+
+def test_expert_lands_in_each_interval_with_every_style():
+    # given the expert commanded at each interval's midpoint (push at I1 to lob at I5) over two
+    # launches, when it strokes, then every return succeeds and lands within 3 cm of the wanted
+    # height, inside its interval, higher for every higher command
+    iv = intervals(FACTOR_RANGE)
+    wanted = np.tile(iv.mean(axis=1), 2)
+    ro = collect(TableTennisEnv(len(wanted), 0), SPEC.make_expert(command_for(wanted), 0), horizon=SPEC.horizon,
+                 act_dim=7, action_low=SPEC.action_low, action_high=SPEC.action_high, seed=3)
     assert successful(ro.info["ball_pos"]).all()
     np.testing.assert_array_equal(ro.returns, 1.0)  # the env's online reward agrees
     h = measure_factor(ro)
-    assert np.all(np.diff(h) > 0), h
+    assert np.abs(h - wanted).max() < 0.03, h - wanted
+    lo, hi = np.tile(iv[:, 0], 2), np.tile(iv[:, 1], 2)
+    assert np.all((h >= lo) & (h <= hi)), h
+    assert np.all(np.diff(h.reshape(2, 5), axis=1) > 0), h
+
+
+def test_the_expert_is_deterministic_given_the_seed():
+    def acts(seed):
+        cmd = command_for(np.array([1.3, 1.8]))
+        return collect(TableTennisEnv(2, 0), SPEC.make_expert(cmd, 0), horizon=SPEC.horizon, act_dim=7,
+                       action_low=SPEC.action_low, action_high=SPEC.action_high, seed=seed)
+
+    a, b, c = acts(4), acts(4), acts(5)
+    np.testing.assert_array_equal(a.acts, b.acts)
+    np.testing.assert_array_equal(a.obs, b.obs)
+    assert not np.array_equal(a.acts, c.acts)  # another launch, another stroke
 
 
 def test_bad_actions_are_refused():
@@ -182,3 +275,22 @@ def test_pool_metrics_score_latents_over_their_five_episodes():
 def test_the_evaluator_hands_the_pool_metrics_all_episodes():
     _, _, extra = rollout_pool(SPEC, Still(), 2, seed=0, who="still arm")
     assert extra == {"success_rate": 0.0, "knn_entropy": pytest.approx(np.log(KNN_FLOOR))}
+
+
+@pytest.mark.parametrize("split", ["interpolation", "extrapolation"])
+def test_the_preset_builds_every_online_method(split):
+    import dataclasses
+
+    from gsd_bench.methods import configs
+    from gsd_bench.plugins import load_method_class
+
+    fields = set()
+    for name in ("ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "gsd"):
+        cls = load_method_class(name)
+        preset, values = configs.preset_values(cls.Config, cls.method_id, "tabletennis", split)
+        cfg = cls.Config(**values)
+        assert preset == f"tabletennis/{split}"
+        assert cfg.hidden == (32, 32) and cfg.obs_norm and cfg.init_log_std == -3.5
+        assert cfg.update_interval // SPEC.horizon == 50
+        fields |= {f.name for f in dataclasses.fields(cls.Config)}
+    assert configs.domain_level_keys("tabletennis") <= fields

@@ -12,6 +12,7 @@ DOMAINS: dict[str, str] = {
     "halfcheetah": "gsd_bench.domains.halfcheetah:SPEC",
     "drivelaneshift": "gsd_bench.domains.drivelaneshift:SPEC",
     "fetchpickplace": "gsd_bench.domains.fetchpickplace:SPEC",
+    "tabletennis": "gsd_bench.domains.tabletennis:SPEC",
 }
 
 
@@ -20,6 +21,7 @@ GYM_IDS: dict[str, tuple[str, int]] = {
     "halfcheetah": ("gsd_bench/HalfCheetah-v0", 1000),
     "drivelaneshift": ("gsd_bench/DriveLaneshift-v0", 50),
     "fetchpickplace": ("gsd_bench/FetchPickPlace-v0", 100),
+    "tabletennis": ("gsd_bench/TableTennis-v0", 200),
 }
 """Each domain's Gymnasium id and horizon, as data: registering the ids imports no simulator (a
 test checks these against the domains' specs)."""

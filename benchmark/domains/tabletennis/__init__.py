@@ -15,14 +15,18 @@ Protocol:
   velocity reverses, then for 0.5 s the ball stays above the table plane, within 10 cm beyond the
   long sides and the far end, moving away); return range [0, 1].
 - factor ω: the return's maximum ball height (m above the floor; the table top is at 0.76),
-  from the true ball track ``info["ball_pos"]``; no return scores 0.76. Ω = [1.2, 1.9]: the
-  range the expert reaches reliably (a flat push peaks ≈ 1.2, a lob ≈ 2.0).
+  from the true ball track ``info["ball_pos"]``; no return scores 0.76. Ω = [1.2, 1.9], inside
+  the range the expert reaches (a flat push peaks at ≈ 1.14, a lob at 2.14 and more).
 - ``pool_metrics`` (App. E.2, over all E = 5 episodes of the pool at once): ``success_rate``, the
   fraction of latents with ≥ 3 of 5 successful returns, and ``knn_entropy``, the k-NN entropy
   (K = 50) of up to 100 successful latents' mean successful return height
   (``metrics.latent_metrics``).
-- expert: commanded with an apex height; ``demo_omegas`` maps a wanted height to the command
-  through the measured calibration ``CALIBRATION``.
+- expert: commanded with an apex height (low: flat pushes, high: lobs); it re-estimates the
+  ball just before its swing (closed loop) and ``demo_omegas`` maps a wanted height to the
+  command through the measured calibration ``CALIBRATION``. Commanded at an interval's midpoint
+  it lands inside that interval in every one of 500 seeded launches (docs/tabletennis.md).
+- registered as ``gsd_bench/TableTennis-v0`` (horizon 200) with the batched env as its
+  ``vector_entry_point``.
 """
 
 from __future__ import annotations
@@ -41,11 +45,14 @@ FACTOR_RANGE = (1.2, 1.9)
 RETURN_RANGE = (0.0, 1.0)
 EPISODES = 5
 CALIBRATION = (
-    (1.15, 1.25, 1.35, 1.45, 1.55, 1.65, 1.75, 1.85, 1.95, 2.05, 2.15),
-    (1.234, 1.317, 1.408, 1.507, 1.596, 1.681, 1.782, 1.855, 1.977, 2.088, 2.153),
+    (1.1, 1.15, 1.2, 1.25, 1.3, 1.35, 1.4, 1.45, 1.5, 1.55, 1.6, 1.65, 1.7, 1.75, 1.8, 1.85, 1.9, 1.95, 2.0, 2.05,
+     2.1, 2.15, 2.2),
+    (1.1413, 1.1876, 1.2377, 1.2832, 1.3304, 1.3755, 1.4188, 1.4642, 1.5088, 1.5528, 1.5973, 1.6447, 1.6875,
+     1.7313, 1.7771, 1.8198, 1.866, 1.9112, 1.9597, 2.0042, 2.0503, 2.0953, 2.1429),
 )
-"""(commanded apex, median measured return height) of the expert, 12 launches each (launch seed
-12345; the procedure is in docs/tabletennis.md)."""
+"""(commanded apex, median measured return height) of the expert: the sweep of ``calibration.py``
+(23 commands × 16 launches, launch seed 12345); a slow test re-runs it. The per-command scatter is
+sd 0.003–0.007 m."""
 
 
 def command_for(omega: np.ndarray) -> np.ndarray:
@@ -98,10 +105,10 @@ SPEC = DomainSpec(
         "PyBullet: regulation table, 40 mm 2.7 g ball with drag (Cd 0.4), launcher with noise, KUKA iiwa "
         "upside down with a paddle (no WAM in pybullet_data); 100 Hz, 200 steps; obs 7 joints + noisy ball; "
         "action joint displacements; reward 1 per successful return (App. E.2); omega = max ball height of "
-        "the return; expert = scripted mirror-law strokes from push to lob (the paper's human demos are "
-        "not public)"
+        "the return; expert = scripted mirror-law strokes from push to lob, re-aimed before the swing and "
+        "calibrated (the paper's human demos are not public)"
     ),
 )
 
-__all__ = ["SPEC", "FACTOR_RANGE", "TableTennisEnv", "TableTennisExpert", "command_for", "measure_factor",
-           "latent_metrics", "return_index", "successful", "return_height"]
+__all__ = ["SPEC", "FACTOR_RANGE", "CALIBRATION", "TableTennisEnv", "TableTennisExpert", "command_for",
+           "measure_factor", "latent_metrics", "return_index", "successful", "return_height"]

@@ -4,8 +4,17 @@ The simulator applies the aerodynamic drag F = −½ ρ C_d A ‖v‖ v as an ex
 physics substep; no Magnus lift (the launcher gives the ball no spin, and the strokes are aimed
 with the frictionless mirror law, so spin stays small — docs/tabletennis.md). ``flight`` integrates
 the same force with the simulator's scheme (semi-implicit Euler at the physics step) and bounces
-the ball off the table top with the table's restitution and Coulomb friction; the expert predicts with
-it and the tests check PyBullet's flight against it and against closed forms.
+the ball off the table top as Bullet does with the env's contact settings (``env.CONTACT_ERP``,
+``env.CONTACT_PROCESSING_THRESHOLD``): at the first step that *starts* with the ball overlapping
+the table, its vertical velocity is reversed and scaled by the table's restitution and its slide
+slowed by Coulomb friction, with no position correction. It reproduces PyBullet's ball to ≈ 1e-12 m
+through the bounce (a test checks it); the expert predicts with it and the tests check PyBullet's
+flight against it and against closed forms.
+
+Such a discrete bounce depends on where within its 2 ms step the ball reaches the table: the ball
+that overlaps by d when the step starts rebounds from d below the surface, so its later track lies
+d (1 + e) (0 … 1 cm) below the continuous bounce's, discontinuously in the launch state (a
+bounce one step later also leaves g·dt·(1 + e) slower; the two tracks cross ≈ 0.28 s later).
 """
 
 from __future__ import annotations
@@ -53,9 +62,12 @@ def flight(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions and velocities (n, steps + 1, 3) of balls from (n, 3) starts, ``steps`` × ``dt``.
 
-    Semi-implicit Euler (velocity first), as Bullet integrates; a ball whose centre goes below
-    ``TABLE_Z + BALL_RADIUS`` over the table's footprint while falling has its vertical velocity
-    reversed and scaled by the table's restitution, and its slide slowed (``BOUNCE_FRICTION``).
+    Semi-implicit Euler (velocity first), as Bullet integrates. A ball whose centre is below
+    ``TABLE_Z + BALL_RADIUS`` over the table's footprint at the start of a step and whose updated
+    velocity points down bounces in that step (Bullet's contact, resolved before the position
+    update): the vertical velocity is reversed and scaled by the table's restitution, the slide
+    slowed by μ (1 + e) |v_z| (at most 2/7 of it, when the ball starts rolling); the position is
+    not corrected. Exact for Bullet's ball only at ``dt = PHYSICS_DT``.
     """
     p = np.array(pos, dtype=np.float64).reshape(-1, 3)
     v = np.array(vel, dtype=np.float64).reshape(-1, 3)
@@ -64,15 +76,15 @@ def flight(
     for _ in range(steps):
         a = g + (drag_accel(v) if drag else 0.0)
         v = v + a * dt
-        p = p + v * dt
         if bounce:
             hit = ((p[:, 2] < TABLE_Z + BALL_RADIUS) & (v[:, 2] < 0)
                    & (np.abs(p[:, 0]) <= TABLE_LENGTH / 2) & (np.abs(p[:, 1]) <= TABLE_WIDTH / 2))
-            slide = np.linalg.norm(v[hit, :2], axis=1, keepdims=True)
-            dv = np.minimum(BOUNCE_FRICTION * (1 + TABLE_RESTITUTION) * np.abs(v[hit, 2:]), 2 / 7 * slide)
-            v[hit, :2] -= dv * v[hit, :2] / np.maximum(slide, 1e-9)
-            v[hit, 2] *= -TABLE_RESTITUTION
-            p[hit, 2] = 2 * (TABLE_Z + BALL_RADIUS) - p[hit, 2]
+            if hit.any():
+                slide = np.linalg.norm(v[hit, :2], axis=1, keepdims=True)
+                dv = np.minimum(BOUNCE_FRICTION * (1 + TABLE_RESTITUTION) * np.abs(v[hit, 2:]), 2 / 7 * slide)
+                v[hit, :2] -= dv * v[hit, :2] / np.maximum(slide, 1e-9)
+                v[hit, 2] *= -TABLE_RESTITUTION
+        p = p + v * dt
         ps.append(p.copy())
         vs.append(v.copy())
     return np.stack(ps, axis=1), np.stack(vs, axis=1)

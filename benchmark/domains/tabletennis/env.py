@@ -13,13 +13,15 @@ independently, and a client holds at most 1024 of them anyway):
   bounces on the robot's half at x ≈ −0.7 and reaches the striking plane x ≈ −1.55 near its
   apex (z ≈ 1.05) at t ≈ 0.7 s.
 - arm: pybullet_data's KUKA iiwa (7 DoF; no Barrett WAM ships with pybullet_data) mounted upside
-  down at (−2.0, 0, 2.0) with a paddle generated here — a disc of radius 0.075 m and thickness
+  down at (−2.0, 0, 1.9) with a paddle generated here — a disc of radius 0.075 m and thickness
   0.012 m on the flange, face normal along the flange axis, restitution 0.78, low friction.
   Position control (Bullet's motor: ``MOTOR_GAIN``, force 300 N·m).
 
 Step (100 Hz): action a ∈ [−0.1, 0.1]⁷ rad is a joint displacement; over the 5 substeps of 2 ms
-the motor target moves from the measured joint position q to q + a (q + a·k/5 at substep k), with
-a / 10 ms as velocity feed-forward. Observation (10, float32): the 7 joint
+the motor's velocity target is a / 10 ms and its position target q + a·k/5 at substep k = 0 … 4
+(q the measured joints): where the joint should be when the substep starts, so that the position
+term only corrects a lag (``MOTOR_GAIN``). Contacts: ``CONTACT_PROCESSING_THRESHOLD``,
+``CONTACT_ERP``. Observation (10, float32): the 7 joint
 positions and the ball position + N(0, 0.005²) per axis. ``info``: the true ``ball_pos`` (n, 3).
 Reward 1 at the step the return is confirmed successful (``success.py``), else 0: the return is
 the number of successful returns (0 or 1).
@@ -32,7 +34,6 @@ seed and the actions.
 
 from __future__ import annotations
 
-import os
 import tempfile
 from functools import cache
 from pathlib import Path
@@ -58,12 +59,16 @@ LAUNCH_POS = np.array([1.6, 0.0, 1.0])
 LAUNCH_VEL = np.array([-5.5, 0.0, 2.0])
 LAUNCH_POS_NOISE = 0.01
 LAUNCH_VEL_NOISE = 0.05
-BASE_POS = np.array([-2.0, 0.0, 2.0])
+BASE_POS = np.array([-2.0, 0.0, 1.9])
+"""1.9 m, not 2.0: from 2.0 m the backswing of a lob (paddle tilted up, 0.25 m below the contact) is
+out of the arm's reach within its joint limits."""
 BASE_ORN = (1.0, 0.0, 0.0, 0.0)
 """Upside down: 180° about x (quaternion x, y, z, w)."""
-HOME_Q = np.array([0.182, 0.356, 1.075, 1.756, 1.879, -1.915, -0.01])
+HOME_Q = np.array([1.172, 0.074, 0.401, 1.967, 1.599, -1.578, -0.01])
 """Joint positions at reset: the ready pose, paddle centre at (−1.85, 0.35, 1.25) facing +x, clear
-of the incoming ball (``expert.ready_q``)."""
+of the incoming ball (``expert.ready_q``): of the poses that place the paddle so, the one farthest
+from the joint limits (Σ (q / limit)⁴ least; the first pose had joint 6 within 0.18 rad of its
+limit, and lobs drove it into the limit)."""
 MOTOR_GAIN = 0.3
 MOTOR_FORCE = 300.0
 PADDLE_RADIUS = 0.075
@@ -72,6 +77,14 @@ PADDLE_OFFSET = 0.06
 """Paddle centre along the flange axis from the flange (link 7 frame)."""
 TABLE_FRICTION = 0.1
 PADDLE_FRICTION = 0.1
+CONTACT_PROCESSING_THRESHOLD = 0.0
+CONTACT_ERP = 0.0
+"""Contacts are processed only once the bodies overlap, and no position correction pushes them
+apart: a contact's impulse is then the restitution (and Coulomb friction) of the relative velocity
+alone. With Bullet's defaults (speculative contacts within a margin, penetration corrected at
+ERP 0.2) the ball's effective restitution depended on where within the 2 ms step the contact fell:
+table 0.93 ± 0.04 over launches, paddle 0.76–0.87 — the largest part of the return height's
+scatter (docs/tabletennis.md). With these two settings the table's is 0.897 for every launch."""
 COPIES_PER_CLIENT = 16
 SPACING = 10.0
 ARM_JOINTS = tuple(range(7))
@@ -109,7 +122,8 @@ class _Client:
     def __init__(self, k: int) -> None:
         self.c = c = BulletClient(connection_mode=pb.DIRECT)
         c.setGravity(0, 0, -9.81)
-        c.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=1, deterministicOverlappingPairs=1)
+        c.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=1, deterministicOverlappingPairs=1,
+                                    contactERP=CONTACT_ERP)
         half = [TABLE_LENGTH / 2, TABLE_WIDTH / 2, 0.015]
         table_shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
         net_shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.005, 0.915, NET_HEIGHT / 2])
@@ -133,6 +147,9 @@ class _Client:
             self.balls.append(ball)
             self.offsets.append(off)
         self.offsets = np.array(self.offsets)
+        for body in range(c.getNumBodies()):
+            for link in range(-1, c.getNumJoints(body)):
+                c.changeDynamics(body, link, contactProcessingThreshold=CONTACT_PROCESSING_THRESHOLD)
         self.state = c.saveState()
 
 
@@ -211,9 +228,11 @@ class TableTennisEnv:
         a = np.clip(a, -MAX_DISPLACEMENT, MAX_DISPLACEMENT)
         velocity = (a / CONTROL_DT).tolist()  # the displacement's rate as velocity feed-forward
         for k in range(SUBSTEPS):
-            # the target moves along the displacement substep by substep: a target fixed for the
-            # whole step fights the feed-forward, and the paddle's speed saw-tooths by ±30 %
-            target = self._q + a * ((k + 1) / SUBSTEPS)
+            # the position target moves along the displacement substep by substep, at where the
+            # joint should be when the substep starts: a target fixed for the whole step fought
+            # the feed-forward (the paddle's speed saw-toothed by ±30 %), and one a substep ahead,
+            # q + a (k + 1) / 5, added 0.3 of the feed-forward at every substep (±7 %)
+            target = self._q + a * (k / SUBSTEPS)
             for i, c, arm, ball, off in self._copies():
                 c.setJointMotorControlArray(arm, ARM_JOINTS, pb.POSITION_CONTROL, targetPositions=target[i].tolist(),
                                             targetVelocities=velocity[i], forces=[MOTOR_FORCE] * 7,

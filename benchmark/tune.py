@@ -187,6 +187,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
     s.add_argument("--address", help="Ray cluster address")
     s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1, help="retries of a failed job (default: 1)")
+    s.add_argument("--population", type=number_arg(int, 1, high=1024), default=1, metavar="P",
+                   help="train up to P seeds of a grid point as one batched population (gsd-bench sweep "
+                        "--population; default: 1)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -221,7 +224,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if not args.select_only:
         for label, js in by_point.items():
             summary = sweep(js, out / label, backend=args.backend, workers=args.workers, retries=args.retries,
-                            address=args.address, progress=not args.no_progress)
+                            address=args.address, progress=not args.no_progress, population=args.population)
             print_summary(summary)
             failed += len(summary.failed)
     wanted = {(j.method, j.domain, j.split, j.budget, json.dumps(j.overrides, sort_keys=True)) for j in jobs}

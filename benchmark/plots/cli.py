@@ -14,6 +14,19 @@ FIG12_METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
 """Paper Fig. 12's methods: GSD against the offline baselines of App. D."""
 
 
+def _record_args(s) -> None:
+    """The options of every figure drawn from run records."""
+    s.add_argument("--results", default="results", help="records folder (default: results)")
+    s.add_argument("--out", default="figures", help="output folder (default: figures)")
+    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
+
+
+def _cell_args(s) -> None:
+    """Which table cell a return-vs-error figure plots."""
+    s.add_argument("--k", type=int, default=50, help="K (default: 50)")
+    s.add_argument("--stat", default="average", choices=("average", "worst"))
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)",
@@ -25,26 +38,18 @@ def add_parser(subparsers) -> None:
     sub = p.add_subparsers(dest="plot", required=True)
 
     s = sub.add_parser("recovery", help="recovery error vs K with standard-error bands (paper Fig. 4)")
-    s.add_argument("--results", default="results", help="records folder (default: results)")
-    s.add_argument("--out", default="figures", help="output folder (default: figures)")
-    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
+    _record_args(s)
     s.add_argument("--train", action="store_true", help="train-interval midpoints instead of test")
     s.set_defaults(func=cmd_recovery)
 
     s = sub.add_parser("tradeoff", help="recovery error vs normalised return (paper Fig. 5)")
-    s.add_argument("--results", default="results", help="records folder (default: results)")
-    s.add_argument("--out", default="figures", help="output folder (default: figures)")
-    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
-    s.add_argument("--k", type=int, default=50, help="K (default: 50)")
-    s.add_argument("--stat", default="average", choices=("average", "worst"))
+    _record_args(s)
+    _cell_args(s)
     s.set_defaults(func=cmd_tradeoff)
 
     s = sub.add_parser("offline", help="paper Fig. 12: the offline baselines vs GSD (preset rows), return vs recovery error")
-    s.add_argument("--results", default="results", help="records folder (default: results)")
-    s.add_argument("--out", default="figures", help="output folder (default: figures)")
-    s.add_argument("--budget", help="budget tier (needed when the records mix tiers)")
-    s.add_argument("--k", type=int, default=50, help="K (default: 50)")
-    s.add_argument("--stat", default="average", choices=("average", "worst"))
+    _record_args(s)
+    _cell_args(s)
     s.add_argument("--methods", default=",".join(FIG12_METHODS),
                    help=f"comma-separated methods (default: {','.join(FIG12_METHODS)})")
     s.set_defaults(func=cmd_offline)

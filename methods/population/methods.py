@@ -9,9 +9,6 @@ have none yet.
 
 from __future__ import annotations
 
-import torch
-
-from gsd_bench.methods.constraints import TransitionPairs
 from gsd_bench.methods.gsd import GSD
 from gsd_bench.methods.ig import IG
 from gsd_bench.methods.ig_con import IGCon
@@ -74,15 +71,9 @@ class PopGSD(PopIGConDist):
     """GSD: IG+ConDist's discriminator, the f-relevant constraint on q and its λ (``gsd.GSD``)."""
 
     single = GSD
-
-    @torch.no_grad()
-    def transition_pairs(self, batch: MemberBatch) -> TransitionPairs:
-        """⟨s, a⟩ → ⟨s', a'⟩ for every policy step, a' the greedy action at (s', z^π)."""
-        a_next = self.nets["policy"].mean(torch.cat([batch.next_obs, batch.z], dim=-1))
-        sa_next = torch.cat([batch.next_obs, a_next], dim=-1)
-        f = self.nets["disc"].task_relevance
-        return TransitionPairs(sa=batch.sa, sa_next=sa_next, z=batch.z, f=f(batch.sa), f_next=f(sa_next),
-                               pair_distance=torch.linalg.vector_norm(batch.sa - sa_next, dim=-1))
+    transition_pairs = GSD.transition_pairs
+    """The single run's own pairs, ⟨s, a⟩ → ⟨s', a'⟩ with a' greedy at (s', z^π): every tensor just
+    carries the member axis in front."""
 
     def update_decoder(self, batch: MemberBatch) -> dict[str, list[float]]:
         cfg, metrics = self.cfg, {}

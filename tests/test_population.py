@@ -20,11 +20,14 @@ from torch import nn
 from gsd_bench import demos as demos_mod
 from gsd_bench.api import Budget
 from gsd_bench.domains import get_domain
-from gsd_bench.methods.blocks import mlp
+from gsd_bench.methods.blocks import adam, mlp
+from gsd_bench.methods.decoder import GaussianDecoder
+from gsd_bench.methods.ig_lipz import IGLipz
 from gsd_bench.methods.constraints import relevance_delta
 from gsd_bench.methods.population import PER_MEMBER, PopulationError, PopulationOnline, population_class
 from gsd_bench.methods.population import elementwise, objectives
-from gsd_bench.methods.population.ensemble import EnsembleGaussianPolicy, EnsembleMLP
+from gsd_bench.methods.population.ensemble import (EnsembleDecoder, EnsembleGaussianPolicy, EnsembleMLP,
+                                                   EnsembleSpectralLinear, ensemble_of)
 from gsd_bench.methods.population.envs import MemberEnvs
 from gsd_bench.methods.population.optim import MemberAdam, MemberRandom, clip_grad_norm_members
 from gsd_bench.methods.ppo import GaussianPolicy, PPOConfig, make_optimizer
@@ -388,9 +391,17 @@ def test_members_that_differ_in_a_shape_are_refused_naming_the_option():
                                                                                          pool_size=10))
 
 
+class _IGLipzVariant(IGLipz):
+    """A plug-in-style subclass that changes the maths: no twin until it names one."""
+
+    method_id = "ig-lipz-variant"
+
+
 def test_methods_without_a_twin_are_refused():
-    with pytest.raises(PopulationError, match="ig-lipz"):
-        population_class(make_method("ig-lipz"))
+    with pytest.raises(PopulationError, match="ig-lipz-variant"):
+        population_class(_IGLipzVariant())
+    with pytest.raises(PopulationError, match="cannot be trained as a population"):
+        population_class(make_method("bc"))
 
 
 def test_per_member_options_are_float_fields():
@@ -405,14 +416,14 @@ def test_per_member_options_are_float_fields():
 
 
 def test_grouping_keeps_seeds_of_one_config_together():
-    jobs = [JobSpec(method=m, budget="smoke", seed=s) for m in ("gsd", "ig-lipz") for s in range(5)]
+    jobs = [JobSpec(method=m, budget="smoke", seed=s) for m in ("gsd", "bc") for s in range(5)]
     jobs.append(JobSpec(method="gsd", budget="quick", seed=0))
     jobs.append(JobSpec(method="gsd", budget="smoke", seed=9, overrides={"lambda_c": "2.0"}))
     jobs.append(JobSpec(method="gsd", budget="smoke", seed=10, overrides={"hidden": "32,32"}))
     groups = group_jobs(jobs, 3)
     sizes = [(g[0].method, g[0].budget, len(g)) for g in groups]
     assert sizes[:2] == [("gsd", "smoke", 3), ("gsd", "smoke", 2)]
-    assert all(n == 1 for m, _, n in sizes if m == "ig-lipz")
+    assert all(n == 1 for m, _, n in sizes if m == "bc")  # no twin: single runs
     assert ("gsd", "quick", 1) in sizes
     assert can_share(jobs[0], jobs[-2]) and not can_share(jobs[0], jobs[-1])
 
@@ -457,6 +468,135 @@ def test_the_runner_finds_twins_through_the_method_and_agrees_on_the_state_file(
 
     for single, twin in POPULATION_CLASSES.items():
         assert pop.twin(single()) is twin and twin.state_file == pop.STATE_FILE
-    # a subclass that changes the maths (the Lipschitz variants) names no twin, so it runs alone
-    assert pop.twin(make_method("ig-lipz")) is None and not pop.supports("ig-lipz")
-    assert pop.twin(make_method("bc")) is None
+    # a subclass that changes the maths names no twin until it names one, so it runs alone
+    assert pop.twin(_IGLipzVariant()) is None
+    assert pop.supports("ig-lipz") and pop.supports("ig-condist-lipz")
+    assert pop.twin(make_method("bc")) is None and not pop.supports("bc")
+
+
+# ------------------------------------------------------------------------------ Lipschitz variants
+def _lipschitz_decoders(lambdas, inp=7, latent=2, hidden=(33, 16)):
+    decoders = []
+    for k, lam in enumerate(lambdas):
+        torch.manual_seed(20 + k)  # u, v drawn from the global generator, as a single run's _build draws them
+        decoders.append(GaussianDecoder(inp, latent, hidden, lipschitz_scale=lam))
+    return decoders
+
+
+@pytest.mark.parametrize("latent", [1, 2])
+def test_spectral_decoder_equals_each_members_own_through_adam_steps(latent):
+    # torch's spectral_norm (a power iteration per training forward, σ = uᵀWv, W / σ) member by
+    # member, each member with its own λ_C, u and v: weights, u, v and log q equal bit for bit
+    lambdas = [1.0, 0.2, 5.0]
+    decoders = _lipschitz_decoders(lambdas, latent=latent)
+    opts = [adam(d.parameters(), lr=1e-3) for d in decoders]
+    ens = ensemble_of(decoders)
+    assert isinstance(ens, EnsembleDecoder) and isinstance(ens.mean_head, EnsembleSpectralLinear)
+    assert list(ens.state_dict()) == list(decoders[0].state_dict())
+    assert [n for n, _ in ens.named_parameters()] == [n for n, _ in decoders[0].named_parameters()]
+    mine = dict(ens.named_parameters())
+    pop_opt = MemberAdam.like(opts, {id(p): mine[n] for d in decoders for n, p in d.named_parameters()})
+    max_norm, clipped = torch.full((3,), 0.5), torch.ones(3, dtype=torch.bool)
+    g = torch.Generator().manual_seed(0)
+    for step in range(4):
+        sa, z = torch.randn(3, 45, 7, generator=g) * 3, torch.randn(3, 45, latent, generator=g)
+        with torch.no_grad():
+            mu = ens(sa)[0]  # a no-grad forward advances u, v too (infer_demo_latents, rewards)
+        log_q = ens.log_prob(z, sa).mean(-1)
+        pop_opt.zero_grad()
+        (-log_q).sum().backward()
+        clip_grad_norm_members(list(ens.parameters()), max_norm, clipped)
+        pop_opt.step()
+        for k, d in enumerate(decoders):
+            with torch.no_grad():
+                assert torch.equal(d(sa[k])[0], mu[k]), (step, k)
+            single = d.log_prob(z[k], sa[k]).mean()
+            assert single.item() == log_q[k].item(), (step, k)
+            opts[k].zero_grad(set_to_none=True)
+            (-single).backward()
+            nn.utils.clip_grad_norm_(d.parameters(), 0.5)
+            opts[k].step()
+    for k, d in enumerate(decoders):
+        theirs = ens.member_state(k)
+        assert all(torch.equal(t, theirs[n]) for n, t in d.state_dict().items()), k
+    # eval mode: no power iteration, in the population as in the single run
+    ens.eval()
+    before = {n: t.clone() for n, t in ens.state_dict().items()}
+    sa = torch.randn(3, 45, 7, generator=g)
+    with torch.no_grad():
+        mu = ens(sa)[0]
+    assert all(torch.equal(before[n], t) for n, t in ens.state_dict().items())
+    for k, d in enumerate(decoders):
+        d.eval()
+        with torch.no_grad():
+            assert torch.equal(d(sa[k])[0], mu[k])
+
+
+def test_spectral_and_plain_decoders_do_not_mix():
+    torch.manual_seed(0)
+    with pytest.raises(Exception, match="spectral"):
+        ensemble_of([GaussianDecoder(4, 2, (8,), lipschitz_scale=1.0), GaussianDecoder(4, 2, (8,))])
+
+
+@pytest.mark.parametrize("method", ["ig-lipz", "ig-condist-lipz"])
+def test_p1_lipschitz_population_record_is_the_single_run_record(tmp_path, method):
+    job = JobSpec(method=method, budget="smoke", seed=3, overrides=FAST)
+    single = run(job, tmp_path / "single", progress=False)
+    (member,) = run_population([job], tmp_path / "pop")
+    assert not _same_numbers(single, member)
+    models = _model_tensors(tmp_path / "single", single), _model_tensors(tmp_path / "pop", member)
+    assert "decoder.mean_head.parametrizations.weight.0._u" in models[0]  # spectral-normalised
+    assert _same_models(*models)
+    assert member["population"]["size"] == 1
+
+
+@pytest.mark.parametrize("method", ["ig-lipz", "ig-condist-lipz"])
+def test_p3_lipschitz_members_equal_members_alone(method):
+    together = _fit_population(method, [0, 1, 2])
+    for k, seed in enumerate([0, 1, 2]):
+        (alone,) = _fit_population(method, [seed])
+        assert not _nets_equal(together[k], alone), (method, k, _nets_equal(together[k], alone))
+        assert together[k].trace.summary() == alone.trace.summary()
+    assert _nets_equal(together[0], together[1])
+
+
+def test_lipschitz_population_mixing_lambda_c_gives_each_member_its_own_single_run():
+    # λ_C is the decoder's input scale and Lipschitz constant: per member, on one seed
+    task, train = _task()
+    budget = Budget(tier="smoke", env_steps=1000, pool_size=10)
+    settings = [{"lambda_c": "0.2"}, {"lambda_c": "5.0"}]
+    members = _members("ig-lipz", settings)
+    population_class(members[0])(members, [4, 4]).fit(task, train, budget=budget)
+    for k, o in enumerate(settings):
+        (single,) = _members("ig-lipz", [o])
+        single.fit(task, train, budget=budget, seed=4)
+        assert not _nets_equal(members[k], single), k
+        assert members[k].trace.summary() == single.trace.summary()
+    assert _nets_equal(members[0], members[1])  # same seed, different λ_C: different training
+
+
+def test_lipschitz_jobs_differing_in_lambda_c_share_a_population():
+    jobs = [JobSpec(method="ig-lipz", budget="smoke", seed=s, overrides={"lambda_c": v})
+            for s, v in ((0, "0.5"), (1, "5.0"))]
+    jobs.append(JobSpec(method="ig-lipz", budget="smoke", seed=2, overrides={"dec_hidden": "32,32"}))
+    assert [len(g) for g in group_jobs(jobs, 3)] == [2, 1]
+
+
+def test_killed_lipschitz_population_resumes_with_the_same_numbers(tmp_path, monkeypatch):
+    # the power iteration's u, v are state: saved and resumed with the weights
+    jobs = [JobSpec(method="ig-lipz", budget="smoke", seed=s, overrides={**FAST, "checkpoint_every": "2"})
+            for s in (0, 1)]
+    straight = run_population(jobs, tmp_path / "a")
+
+    def kill(population, iteration):
+        if iteration == 3:
+            raise Interrupt("killed")
+
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(kill))
+    with pytest.raises(Interrupt):
+        run_population(jobs, tmp_path / "b")
+    monkeypatch.setattr(PopulationOnline, "iteration_hook", None)
+    resumed = run_population(jobs, tmp_path / "b", resume=True)
+    for a, b in zip(straight, resumed):
+        assert not _same_numbers(a, b)
+        assert _same_models(_model_tensors(tmp_path / "a", a), _model_tensors(tmp_path / "b", b))

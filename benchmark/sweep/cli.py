@@ -44,7 +44,8 @@ def add_parser(subparsers) -> None:
                    help="kill a job attempt running longer than this")
     s.add_argument("--population", type=number_arg(int, 1, high=1024), default=1, metavar="P",
                    help="train up to P jobs that differ only in seed as one batched population, each still "
-                        "with its own record (online methods ig, ig-con, ig-condist, gsd; default: 1)")
+                        "with its own record (online methods ig, ig-con, ig-condist, gsd, ig-lipz, "
+                        "ig-condist-lipz; default: 1)")
     s.add_argument("--device", default="cpu",
                    help="where populations train: cpu, cuda or cuda:<index> (default: cpu; recorded per record)")
     s.add_argument("--force", action="store_true",

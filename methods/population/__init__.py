@@ -6,7 +6,8 @@ computation (docs/population.md).
 - ``envs``: P × n environment copies as one batched environment;
 - ``objectives``: the losses and update steps over member-batched tensors;
 - ``loop``: ``PopulationOnline``, Algorithm 2 for a population;
-- ``methods``: the per-method hooks (IG, IG+Con, IG+ConDist, GSD) and ``population_class``.
+- ``methods``: the per-method hooks (IG, IG+Con, IG+ConDist, GSD, IG+Lipz, IG+ConDist+Lipz) and
+  ``population_class``.
 """
 
 from gsd_bench.methods.population.loop import PER_MEMBER, PopulationError, PopulationOnline, check_compatible

@@ -22,6 +22,11 @@ Why the numbers match a single run bit for bit (measured on this torch, CPU; tes
   (``1 - λ_I`` is computed in double, then cast), because ``x * c`` casts c to float32 first.
 
 With ``exact=False`` (the default off the CPU) every linear layer is one ``baddbmm``.
+
+Spectral-normalised layers (the Lipschitz decoders of IG+Lipz and IG+ConDist+Lipz) are
+``EnsembleSpectralLinear``: torch's ``spectral_norm`` parametrisation (power iteration on the
+u / v buffers each training forward, σ = uᵀWv, W / σ) run member by member with the single run's
+ops on tensors laid out as the single run's (own contiguous allocations), then one ``baddbmm``.
 """
 
 from __future__ import annotations
@@ -33,6 +38,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils import parametrize
+try:  # torch's spectral_norm parametrisation (a private class): what the single-run layers carry
+    from torch.nn.utils.parametrizations import _SpectralNorm
+except ImportError:  # another torch: spectral-normalised layers are then unsupported, not silently wrong
+    _SpectralNorm = None
 
 from gsd_bench.methods.blocks import MLP
 from gsd_bench.methods.constraints import LagrangeMultiplier
@@ -45,8 +54,8 @@ _ACTIVATIONS: dict[type[nn.Module], Callable[[torch.Tensor], torch.Tensor]] = {n
 
 
 class UnsupportedModule(TypeError):
-    """A single-run module the population has no ensembled twin for (e.g. a spectral-normalised
-    decoder): the method cannot be trained as a population."""
+    """A single-run module the population has no ensembled twin for (e.g. a layer with a
+    parametrisation other than torch's spectral norm): the method cannot be trained as a population."""
 
 
 def _stack(tensors: Sequence[torch.Tensor]) -> torch.Tensor:
@@ -93,11 +102,136 @@ class EnsembleLinear(Ensemble):
         return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
 
 
-def _linear_of(layers: Sequence[nn.Module], exact: bool) -> EnsembleLinear:
+class _GradInOwnTensor(torch.autograd.Function):
+    """Identity whose backward hands on the incoming gradient as a fresh contiguous tensor.
+
+    A single run's W / σ receives its gradient from ``F.linear``'s backward as its own contiguous
+    (out, in) tensor, and the σ part of the division's backward sums ``grad · W / σ²`` over it in
+    that memory order. Behind ``baddbmm`` (whose weight gradient comes back transposed) and
+    ``stack`` a member's gradient is a strided view, which the sum would visit in another order:
+    this puts it back into the single run's layout before the division's backward sees it."""
+
+    @staticmethod
+    def forward(ctx, x):
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return grad.clone(memory_format=torch.contiguous_format)
+
+
+def _spectral_norm_of(layer: nn.Module) -> _SpectralNorm | None:
+    """The layer's torch ``spectral_norm`` parametrisation (None if it has no parametrisation);
+    ``UnsupportedModule`` for any other parametrisation."""
+    if not parametrize.is_parametrized(layer):
+        return None
+    plist = layer.parametrizations
+    if (_SpectralNorm is None or set(plist.keys()) != {"weight"} or len(plist.weight) != 1
+            or type(plist.weight[0]) is not _SpectralNorm):
+        raise UnsupportedModule(f"cannot ensemble {type(layer).__name__}: only torch's spectral_norm on the weight "
+                                "has a batched twin")
+    sn = plist.weight[0]
+    if sn.dim != 0 or not hasattr(sn, "_u"):
+        raise UnsupportedModule("cannot ensemble a spectral norm over a dimension other than 0")
+    return sn
+
+
+class _SpectralVectors(nn.Module):
+    """The members' ``_SpectralNorm`` state, keyed as the single run's: ``_u`` (P, out), ``_v`` (P, in)."""
+
+    def __init__(self, members: int, inp: int, out: int) -> None:
+        super().__init__()
+        self.register_buffer("_u", torch.zeros(members, out))
+        self.register_buffer("_v", torch.zeros(members, inp))
+
+
+class _StackedParametrization(nn.ModuleList):
+    """Mirrors ``parametrize.ParametrizationList`` (``original`` + the parametrisation at ``0``), so
+    the state-dict keys are the single run's ``parametrizations.weight.original`` / ``….0._u`` / ``….0._v``."""
+
+    def __init__(self, members: int, inp: int, out: int) -> None:
+        super().__init__([_SpectralVectors(members, inp, out)])
+        self.original = nn.Parameter(torch.zeros(members, out, inp))
+
+
+class EnsembleSpectralLinear(Ensemble):
+    """P ``spectral_norm(nn.Linear(inp, out))``: x (P, B, inp) → (P, B, out) through W_k / σ_k.
+
+    Member k computes what torch's ``_SpectralNorm`` computes on its own layer, op for op: in
+    training mode ``n_power_iterations`` steps u ← normalize(W v), v ← normalize(Wᴴ u) that update
+    its u / v in place (none in eval mode), then σ = vdot(u, W v) on clones of u, v and W / σ. The
+    inputs of those matrix-vector products are the member's own contiguous allocations, as in
+    its single run (slices of the stacked tensors are not aligned alike: measured harmless with
+    this torch's BLAS, kept because BLAS kernels may take alignment-dependent paths), and its
+    gradient reaches W / σ in the single run's layout (``_GradInOwnTensor``: without it the
+    members differ from their single runs by ~1e-8 after one step). The normalised
+    weights are then stacked and applied as ``EnsembleLinear`` applies its weights (one
+    ``baddbmm``; with ``exact`` one-output layers are P ``F.linear``). Parameters and buffers
+    (``bias``, ``parametrizations.weight.original``, ``….0._u``, ``….0._v``) are keyed and
+    ordered as the single-run layer's; ``eps`` and ``n_power_iterations`` are the members'
+    (which must agree)."""
+
+    def __init__(self, layers: Sequence[nn.Linear], *, exact: bool = True) -> None:
+        super().__init__()
+        first = layers[0]
+        norms = [_spectral_norm_of(m) for m in layers]
+        if any(n is None for n in norms):
+            raise UnsupportedModule("some members' layers are spectral-normalised and others not")
+        for key in ("eps", "n_power_iterations", "dim", "training"):
+            if len({getattr(n, key) for n in norms}) != 1:
+                raise UnsupportedModule(f"members' spectral norms differ in {key}")
+        if any((m.in_features, m.out_features) != (first.in_features, first.out_features) for m in layers):
+            raise UnsupportedModule("members' layers differ in shape")
+        members, inp, out = len(layers), first.in_features, first.out_features
+        self.bias = nn.Parameter(torch.zeros(members, out))  # first, as in the single-run layer
+        self.parametrizations = nn.ModuleDict({"weight": _StackedParametrization(members, inp, out)})
+        self.eps = float(norms[0].eps)
+        self.n_power_iterations = int(norms[0].n_power_iterations)
+        self.exact = exact
+        self.load_members(layers)
+        self.train(norms[0].training)
+
+    def normalised_weights(self) -> list[torch.Tensor]:
+        """Each member's W_k / σ_k (out, in), advancing its u / v in training mode."""
+        plist = self.parametrizations.weight
+        sn, eps = plist[0], self.eps
+        out: list[torch.Tensor] = []
+        for k, w_view in enumerate(plist.original.unbind(0)):
+            w = w_view.clone(memory_format=torch.contiguous_format)  # the single run's own ``original``
+            u_buf, v_buf = sn._u[k], sn._v[k]
+            if self.training:
+                with torch.no_grad():  # _SpectralNorm._power_method, on the member's own tensors
+                    mat, u, v = w.detach(), u_buf.clone(), v_buf.clone()
+                    for _ in range(self.n_power_iterations):
+                        u = F.normalize(torch.mv(mat, v), dim=0, eps=eps)
+                        v = F.normalize(torch.mv(mat.H, u), dim=0, eps=eps)
+                    u_buf.copy_(u)
+                    v_buf.copy_(v)
+            u = u_buf.clone(memory_format=torch.contiguous_format)
+            v = v_buf.clone(memory_format=torch.contiguous_format)
+            sigma = torch.vdot(u, torch.mv(w, v))
+            out.append(_GradInOwnTensor.apply(w / sigma))
+        return out
+
+    @property
+    def weight(self) -> torch.Tensor:
+        """(P, out, in): the members' normalised weights (as a single-run layer's ``.weight``, each
+        access advances the power iteration in training mode)."""
+        return torch.stack(self.normalised_weights())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        weights = self.normalised_weights()
+        if self.exact and weights[0].shape[0] == 1:  # see the module docstring
+            return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in zip(x.unbind(0), weights, self.bias.unbind(0))])
+        return torch.baddbmm(self.bias.unsqueeze(1), x, torch.stack(weights).transpose(1, 2))
+
+
+def _linear_of(layers: Sequence[nn.Module], exact: bool) -> EnsembleLinear | EnsembleSpectralLinear:
     first = layers[0]
-    if not isinstance(first, nn.Linear) or any(parametrize.is_parametrized(m) for m in layers):
-        raise UnsupportedModule(f"cannot ensemble {type(first).__name__} (parametrised layers, e.g. spectral "
-                                "norm, have no batched twin)")
+    if not isinstance(first, nn.Linear):
+        raise UnsupportedModule(f"cannot ensemble {type(first).__name__}")
+    if any(parametrize.is_parametrized(m) for m in layers):
+        return EnsembleSpectralLinear(layers, exact=exact)
     lin = EnsembleLinear(len(layers), first.in_features, first.out_features, exact=exact)
     lin.load_members(layers)
     return lin
@@ -185,18 +319,28 @@ class EnsembleConditionedDistillation(Ensemble):
 
 
 class EnsembleDecoder(Ensemble):
-    """P unconstrained ``GaussianDecoder``s q(z | s, a) (the Lipschitz ones are not supported)."""
+    """P ``GaussianDecoder``s q(z | s, a): unconstrained, or all λ_C-Lipschitz (spectral norm on
+    every layer, ``EnsembleSpectralLinear``, and the input multiplied by each member's own λ_C)."""
 
     def __init__(self, decoders: Sequence[GaussianDecoder], *, exact: bool = True) -> None:
         super().__init__()
-        if any(d.input_scale != 1.0 for d in decoders):
-            raise UnsupportedModule("a λ_C-Lipschitz (spectral-normalised) decoder has no batched twin")
+        kinds = {_spectral_norm_of(d.mean_head) is not None for d in decoders}
+        if len(kinds) != 1:
+            raise UnsupportedModule("some members' decoders are λ_C-Lipschitz (spectral-normalised) and others not")
+        self.lipschitz = kinds.pop()
+        if not self.lipschitz and any(d.input_scale != 1.0 for d in decoders):
+            raise UnsupportedModule("a decoder with an input scale but no spectral norm has no batched twin")
         self.body = EnsembleMLP([d.body for d in decoders], exact=exact)
         self.mean_head = _linear_of([d.mean_head for d in decoders], exact)
         self.log_std_head = _linear_of([d.log_std_head for d in decoders], exact)
+        # the single run's ``sa * input_scale`` with a Python float multiplies by float32(λ_C):
+        # member k's float32(λ_C), (P, 1, 1); config, not saved
+        self.register_buffer("input_scale", torch.tensor([float(d.input_scale) for d in decoders],
+                                                         dtype=torch.float32).view(-1, 1, 1), persistent=False)
 
     def forward(self, sa: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        h = self.body.forward(sa)  # the single run's ``sa * 1.0`` is the identity, bit for bit
+        # an unconstrained decoder's ``sa * 1.0`` is the identity, bit for bit
+        h = self.body.forward(sa * self.input_scale if self.lipschitz else sa)
         return self.mean_head.forward(h), torch.clamp(self.log_std_head.forward(h), LOG_STD_MIN, LOG_STD_MAX)
 
     def log_prob(self, z: torch.Tensor, sa: torch.Tensor) -> torch.Tensor:

@@ -3,8 +3,9 @@
 Each class is its single-run method file with a member axis: the same steps in the same order,
 the member axis carried by the ensembled networks (``ensemble``), the per-member optimisers and
 random streams (``optim``) and the batched objectives (``objectives``). ``population_class``
-maps a single-run method class to its twin; the Lipschitz variants (spectral-normalised decoders)
-have none yet.
+maps a single-run method class to its twin. The Lipschitz variants differ from their parents
+only in the decoder (spectral norm, inputs scaled by λ_C), which the ensembled decoder carries
+(``ensemble.EnsembleSpectralLinear``), so their twins only name their single-run class.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from gsd_bench.methods.gsd import GSD
 from gsd_bench.methods.ig import IG
 from gsd_bench.methods.ig_con import IGCon
 from gsd_bench.methods.ig_condist import IGConDist
+from gsd_bench.methods.ig_condist_lipz import IGConDistLipz
+from gsd_bench.methods.ig_lipz import IGLipz
 from gsd_bench.methods.online import OnlineImitation
 from gsd_bench.methods.population.loop import MemberBatch, PopulationError, PopulationOnline
 from gsd_bench.methods.population.objectives import (adversarial_step, conditioned_samples, constrained_decoder_step,
@@ -67,6 +70,19 @@ class PopIGConDist(PopulationOnline):
         return metrics
 
 
+class PopIGLipz(PopIG):
+    """IG+Lipz: IG with a λ_C-Lipschitz decoder (``ig_lipz.IGLipz``); λ_C per member, through each
+    member's decoder (its input scale), the rest is IG."""
+
+    single = IGLipz
+
+
+class PopIGConDistLipz(PopIGConDist):
+    """IG+ConDist+Lipz: IG+ConDist with a λ_C-Lipschitz decoder (``ig_condist_lipz.IGConDistLipz``)."""
+
+    single = IGConDistLipz
+
+
 class PopGSD(PopIGConDist):
     """GSD: IG+ConDist's discriminator, the f-relevant constraint on q and its λ (``gsd.GSD``)."""
 
@@ -91,6 +107,7 @@ class PopGSD(PopIGConDist):
 
 POPULATION_CLASSES: dict[type[OnlineImitation], type[PopulationOnline]] = {
     IG: PopIG, IGCon: PopIGCon, IGConDist: PopIGConDist, GSD: PopGSD,
+    IGLipz: PopIGLipz, IGConDistLipz: PopIGConDistLipz,
 }
 
 

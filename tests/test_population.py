@@ -316,8 +316,9 @@ def test_perturbing_member_0s_batch_leaves_member_1s_update_bit_for_bit():
 
 
 # ------------------------------------------------------------------------------ resume
-def test_killed_population_resumes_with_the_same_numbers(tmp_path, monkeypatch):
-    jobs = [JobSpec(method="ig-condist", budget="smoke", seed=s, overrides={**FAST, "checkpoint_every": "2"})
+@pytest.mark.parametrize("method", ["ig-condist", "ig-lipz"])  # ig-lipz: the power iteration's u, v are state too
+def test_killed_population_resumes_with_the_same_numbers(method, tmp_path, monkeypatch):
+    jobs = [JobSpec(method=method, budget="smoke", seed=s, overrides={**FAST, "checkpoint_every": "2"})
             for s in (0, 1)]
     straight = run_population(jobs, tmp_path / "a")
 
@@ -581,22 +582,3 @@ def test_lipschitz_jobs_differing_in_lambda_c_share_a_population():
     jobs.append(JobSpec(method="ig-lipz", budget="smoke", seed=2, overrides={"dec_hidden": "32,32"}))
     assert [len(g) for g in group_jobs(jobs, 3)] == [2, 1]
 
-
-def test_killed_lipschitz_population_resumes_with_the_same_numbers(tmp_path, monkeypatch):
-    # the power iteration's u, v are state: saved and resumed with the weights
-    jobs = [JobSpec(method="ig-lipz", budget="smoke", seed=s, overrides={**FAST, "checkpoint_every": "2"})
-            for s in (0, 1)]
-    straight = run_population(jobs, tmp_path / "a")
-
-    def kill(population, iteration):
-        if iteration == 3:
-            raise Interrupt("killed")
-
-    monkeypatch.setattr(PopulationOnline, "iteration_hook", staticmethod(kill))
-    with pytest.raises(Interrupt):
-        run_population(jobs, tmp_path / "b")
-    monkeypatch.setattr(PopulationOnline, "iteration_hook", None)
-    resumed = run_population(jobs, tmp_path / "b", resume=True)
-    for a, b in zip(straight, resumed):
-        assert not _same_numbers(a, b)
-        assert _same_models(_model_tensors(tmp_path / "a", a), _model_tensors(tmp_path / "b", b))

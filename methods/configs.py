@@ -44,8 +44,11 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
+@cache
 def _hints(cls: type) -> dict[str, Any]:
-    return {f.name: typing.get_type_hints(cls)[f.name] for f in dataclasses.fields(cls)}
+    """Each field's resolved type; once per class (resolving a config's hints costs ~0.3 s)."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
 
 
 def _is_optional(tp: Any) -> tuple[bool, Any]:

@@ -219,3 +219,25 @@ def test_a_domain_that_declares_success_is_painted_white_where_the_task_fails(to
     assert np.array_equal(success == 1.0, factors > 0.2)
     # and without the hook there is none, so the map falls back to the return threshold
     assert _latent_outcomes(model, extent=3.0, resolution=13, seed=0)[3] is None
+
+
+def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys):
+    # Given records of a domain with success_rate and knn_entropy (TableTennis' pair, Fig. 7 right)
+    recs = []
+    for m, succ, ent in (("oracle-full", 1.0, -0.6), ("gsd", 0.7, -1.5), ("ig", 0.4, -2.5)):
+        for s in range(3):
+            r = make_record(m, s, domain="tabletennis")
+            r["extra_metrics"] = {"success_rate": succ - 0.02 * s, "knn_entropy": ent + 0.1 * s}
+            recs.append(r)
+    assert_real_png(plots.plot_metrics(recs, tmp_path / "m.png", x="knn_entropy", y="success_rate"), min_kb=5)
+    # and a pair no record holds is a clear error
+    with pytest.raises(ConfigError, match="no records hold both"):
+        plots.plot_metrics(recs, tmp_path / "x.png", x="knn_entropy", y="crash_rate")
+    # and the CLI writes the figure from a records folder
+    from gsd_bench.io import atomic_write_json
+
+    for r in recs:
+        folder = tmp_path / "records" / "tabletennis" / "interpolation" / r["method"]
+        atomic_write_json(folder / f"seed{r['seed']}.json", r)
+    assert main(["plot", "metrics", "--results", str(tmp_path / "records"), "--out", str(tmp_path / "figs")]) == 0
+    assert_real_png(tmp_path / "figs" / "metrics-success_rate-vs-knn_entropy-all.png", min_kb=5)

@@ -28,7 +28,8 @@ from __future__ import annotations
 from gsd_bench.plots.cli import (FIG12_METHODS, add_parser, cmd_latent, cmd_offline, cmd_pointmaze, cmd_recovery,
                                  cmd_tradeoff)
 from gsd_bench.plots.from_checkpoints import COLOR_RADIUS, latent_colors, latent_grid, plot_latent, plot_pointmaze
-from gsd_bench.plots.from_records import LOG_AXIS_RATIO, REFERENCE_GREYS, plot_recovery, plot_tradeoff
+from gsd_bench.plots.from_records import (LOG_AXIS_RATIO, REFERENCE_GREYS, plot_metrics, plot_recovery,
+                                          plot_tradeoff)
 # re-exported: the tests check the curves' order and style and the log-axis rule through these
 from gsd_bench.plots.from_records import _colors, _methods, _needs_log_axis, _reference_ranks  # noqa: F401
 from gsd_bench.plots.names import CHECKPOINT_FIGURES, checkpoint_figure_stem, parse_checkpoint_figure
@@ -39,5 +40,6 @@ __all__ = [
     "CHECKPOINT_FIGURES", "COLOR_RADIUS", "FIG12_METHODS", "LOG_AXIS_RATIO", "REFERENCE_GREYS", "add_parser",
     "as_records", "checkpoint_figure_stem", "cmd_latent", "cmd_offline", "cmd_pointmaze", "cmd_recovery",
     "cmd_tradeoff", "latent_colors", "latent_grid", "load_checkpoint", "parse_checkpoint_figure", "plot_latent",
+    "plot_metrics",
     "plot_pointmaze", "plot_recovery", "plot_tradeoff",
 ]

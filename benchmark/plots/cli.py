@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from gsd_bench.plots.from_checkpoints import plot_latent, plot_pointmaze
-from gsd_bench.plots.from_records import plot_recovery, plot_tradeoff
+from gsd_bench.plots.from_records import plot_metrics, plot_recovery, plot_tradeoff
 from gsd_bench.plots.names import checkpoint_figure_stem
 from gsd_bench.records import RunRecord, load_paper, read_records
 
@@ -53,6 +53,13 @@ def add_parser(subparsers) -> None:
     s.add_argument("--methods", default=",".join(FIG12_METHODS),
                    help=f"comma-separated methods (default: {','.join(FIG12_METHODS)})")
     s.set_defaults(func=cmd_offline)
+
+    s = sub.add_parser("metrics", help="two of a domain's own metrics against each other (paper Fig. 7 right: "
+                                       "TableTennis success rate vs k-NN entropy)")
+    _record_args(s)
+    s.add_argument("--x", default="knn_entropy", help="extra metric on the x axis (default: knn_entropy)")
+    s.add_argument("--y", default="success_rate", help="extra metric on the y axis (default: success_rate)")
+    s.set_defaults(func=cmd_metrics)
 
     for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6)"),
                         ("pointmaze", "paper Fig. 2: latent map and rolled-out paths coloured by latent")):
@@ -109,6 +116,15 @@ def cmd_offline(args: argparse.Namespace) -> int:
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
     path = plot_tradeoff(recs, Path(args.out) / f"fig12-offline-{tier}.png", budget=args.budget, k=args.k,
                          stat=args.stat, methods=methods, title="Offline baselines vs GSD (paper Fig. 12)")
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    recs = _records(args.results)
+    tier = args.budget or "all"
+    path = plot_metrics(recs, Path(args.out) / f"metrics-{args.y}-vs-{args.x}-{tier}.png", x=args.x, y=args.y,
+                        budget=args.budget)
     print(f"wrote {path}")
     return 0
 

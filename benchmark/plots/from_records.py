@@ -1,5 +1,6 @@
-"""Figures drawn from run records alone: recovery error vs K (paper Fig. 4) and recovery error vs
-normalised return (Fig. 5; Fig. 12 is this plot for GSD and the offline baselines)."""
+"""Figures drawn from run records alone: recovery error vs K (paper Fig. 4), recovery error vs
+normalised return (Fig. 5; Fig. 12 is this plot for GSD and the offline baselines), and two of a
+domain's own metrics against each other (Fig. 7 right: TableTennis' success rate vs k-NN entropy)."""
 
 from __future__ import annotations
 
@@ -171,4 +172,40 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
     _figure_legend(fig, axes)
     fig.suptitle(f"{title or 'Recovery vs task performance'} — budget tier {budget}, mean ± s.e. over seeds",
                  fontsize=10)
+    return save(fig, out)
+
+
+def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, x: str, y: str,
+                 budget: str | None = None) -> Path:
+    """Two of the domains' ``extra_metrics`` against each other, mean ± s.e. over seeds per method;
+    one panel per (domain, split) whose records hold both. Paper Fig. 7 (right) is
+    ``x="knn_entropy", y="success_rate"`` on TableTennis."""
+    from gsd_bench.runner import ConfigError
+
+    records = [r for r in as_records(records) if x in r.extra_metrics and y in r.extra_metrics]
+    if not records:
+        raise ConfigError(f"no records hold both extra metrics {x!r} and {y!r}")
+    records, budget = _select_tier(records, budget)
+    plt = pyplot()
+    cells = _cells(records)
+    methods = _methods(records)
+    style = _colors(methods, _reference_ranks(records))
+    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
+                             layout="constrained")
+    for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
+        for m in methods:
+            mine = [r for r in recs if r.label == m]
+            if not mine:
+                continue
+            mx, mxe, _ = mean_se(r.extra_metrics[x] for r in mine)
+            my, mye, _ = mean_se(r.extra_metrics[y] for r in mine)
+            ax.errorbar(mx, my, xerr=mxe or 0.0, yerr=mye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
+                        label=m)
+            ax.annotate(m, (mx, my), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        ax.set_title(f"{domain} / {split}", fontsize=9)
+        ax.set_xlabel(x.replace("_", " "))
+        ax.set_ylabel(y.replace("_", " "))
+        ax.grid(alpha=0.3)
+    _figure_legend(fig, axes)
+    fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)

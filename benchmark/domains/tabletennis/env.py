@@ -34,6 +34,8 @@ seed and the actions.
 
 from __future__ import annotations
 
+import os
+import sys
 import tempfile
 from functools import cache
 from pathlib import Path
@@ -116,11 +118,26 @@ def arm_urdf() -> str:
     return str(path)
 
 
+def direct_client() -> BulletClient:
+    """A DIRECT-mode PyBullet client. Connecting makes the C library print ``argv[0]=`` to the
+    process's stdout; it is sent to /dev/null (at the file-descriptor level, where it is written)
+    so that it does not land in a user's tables."""
+    sys.stdout.flush()
+    saved, sink = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(sink, 1)
+        return BulletClient(connection_mode=pb.DIRECT)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(sink)
+
+
 class _Client:
     """One PyBullet client holding ``k`` copies of the scene."""
 
     def __init__(self, k: int) -> None:
-        self.c = c = BulletClient(connection_mode=pb.DIRECT)
+        self.c = c = direct_client()
         c.setGravity(0, 0, -9.81)
         c.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=1, deterministicOverlappingPairs=1,
                                     contactERP=CONTACT_ERP)

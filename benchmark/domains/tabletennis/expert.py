@@ -35,8 +35,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation
 
 from gsd_bench.domains.tabletennis.ball import (
@@ -44,7 +42,7 @@ from gsd_bench.domains.tabletennis.ball import (
 )
 from gsd_bench.domains.tabletennis.env import (
     BASE_ORN, BASE_POS, HOME_Q, LAUNCH_VEL, MAX_DISPLACEMENT, PADDLE_LINK, PADDLE_OFFSET,
-    PADDLE_THICKNESS, arm_urdf,
+    PADDLE_THICKNESS, arm_urdf, direct_client,
 )
 
 WATCH = 15
@@ -83,7 +81,7 @@ class _IK:
     and its re-plan stay on the same branch."""
 
     def __init__(self) -> None:
-        self.c = BulletClient(connection_mode=pb.DIRECT)
+        self.c = direct_client()
         self.arm = self.c.loadURDF(arm_urdf(), BASE_POS.tolist(), BASE_ORN, useFixedBase=True)
         self.base = Rotation.from_quat(BASE_ORN).as_matrix()
         """Bullet's ``calculateJacobian`` answers in the base frame (the arm hangs upside down)."""

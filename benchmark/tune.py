@@ -167,7 +167,7 @@ def load_selection(path: Path) -> list[dict[str, Any]]:
 
 def add_parser(subparsers) -> None:
     from gsd_bench.api import TIERS
-    from gsd_bench.sweep.grid import number_arg
+    from gsd_bench.sweep.grid import number_arg, population_arg
 
     s = subparsers.add_parser(
         "tune", help="run each method's preset sweep lists and select one config per rule (paper App. C.3)",
@@ -187,9 +187,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
     s.add_argument("--address", help="Ray cluster address")
     s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1, help="retries of a failed job (default: 1)")
-    s.add_argument("--population", type=number_arg(int, 1, high=1024), default=1, metavar="P",
-                   help="train up to P seeds of a grid point as one batched population (gsd-bench sweep "
-                        "--population; default: 1)")
+    s.add_argument("--population", type=population_arg, default=1, metavar="P",
+                   help="train up to P seeds of a grid point as one batched population, or auto (gsd-bench "
+                        "sweep --population; default: 1)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -582,3 +582,29 @@ def test_lipschitz_jobs_differing_in_lambda_c_share_a_population():
     jobs.append(JobSpec(method="ig-lipz", budget="smoke", seed=2, overrides={"dec_hidden": "32,32"}))
     assert [len(g) for g in group_jobs(jobs, 3)] == [2, 1]
 
+
+
+def test_auto_population_size_keeps_every_worker_busy():
+    from gsd_bench.sweep.grid import population_arg
+    from gsd_bench.sweep.population import AUTO_MAX, auto_size
+
+    assert auto_size(5, 2) == 3 and auto_size(5, 1) == 5 and auto_size(1, 2) == 1 and auto_size(0, 2) == 1
+    assert auto_size(10_000, 2) == AUTO_MAX
+    assert population_arg("auto") == "auto" and population_arg("4") == 4
+    with pytest.raises(Exception, match="≥ 1"):
+        population_arg("0")
+
+
+def test_auto_population_sweep_writes_the_single_runs_records(tmp_path, capsys):
+    from gsd_bench.cli import main
+
+    args = ["sweep", "--methods", "ig", "--seeds", "0-2", "--budget", "smoke", "--splits", "extrapolation",
+            "--workers", "2", "--no-progress", "--set", "bc_warmstart_steps=50"]
+    assert main([*args, "--population", "auto", "--dry-run", "--out", str(tmp_path / "p")]) == 0
+    assert "population of 2" in capsys.readouterr().out  # 3 jobs on 2 workers: 2 + 1
+    assert main([*args, "--population", "auto", "--out", str(tmp_path / "p")]) == 0
+    assert main([*args, "--out", str(tmp_path / "s")]) == 0
+    for seed in range(3):
+        rel = f"pointmaze/extrapolation/ig/seed{seed}.json"
+        a, b = (json.loads((tmp_path / d / rel).read_text()) for d in ("p", "s"))
+        assert all(a[k] == b[k] for k in ("recovery_error", "normalized_return", "diagnostics"))

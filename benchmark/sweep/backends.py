@@ -286,7 +286,8 @@ class RayBackend:
 # -------------------------------------------------------------------------------------- choice
 
 
-def _default_workers(workers: int | None, cpus_per_job: float, n_jobs: int) -> int:
+def default_workers(workers: int | None, cpus_per_job: float, n_jobs: int) -> int:
+    """``--workers``, or by default one per CPU (per ``cpus_per_job``), at most one per job."""
     if workers is not None:
         if workers < 1:
             raise SweepError("--workers must be ≥ 1")
@@ -302,7 +303,7 @@ def make_backend(name: str, out: Path, *, workers: int | None, n_jobs: int, cpus
             raise SweepError("the local backend does not schedule GPUs; use --backend ray for --gpus-per-job")
         if address:
             raise SweepError("--address is for --backend ray")
-        return LocalBackend(out, workers=_default_workers(workers, cpus_per_job, n_jobs),
+        return LocalBackend(out, workers=default_workers(workers, cpus_per_job, n_jobs),
                             threads=max(1, int(cpus_per_job)), timeout_s=timeout_s)
     if name == "ray":
         return RayBackend(out, address=address, cpus_per_job=cpus_per_job, gpus_per_job=gpus_per_job,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gsd_bench.sweep.driver import print_summary, sweep
 from gsd_bench.sweep.grid import (SweepError, check_jobs, expand_grid, job_label, number_arg, parse_overrides,
-                                  parse_seeds, split_list)
+                                  parse_seeds, population_arg, split_list)
 from gsd_bench.sweep.jobs import is_finished, should_resume
 
 
@@ -42,10 +42,11 @@ def add_parser(subparsers) -> None:
                    help="retries of a failed job (default: 1)")
     s.add_argument("--timeout", type=number_arg(float, 0, inclusive=False), metavar="SECONDS",
                    help="kill a job attempt running longer than this")
-    s.add_argument("--population", type=number_arg(int, 1, high=1024), default=1, metavar="P",
+    s.add_argument("--population", type=population_arg, default=1, metavar="P",
                    help="train up to P jobs that differ only in seed as one batched population, each still "
                         "with its own record (online methods ig, ig-con, ig-condist, gsd, ig-lipz, "
-                        "ig-condist-lipz; default: 1)")
+                        "ig-condist-lipz), or auto: ⌈pending jobs / workers⌉ (at most 16), so no worker "
+                        "idles (default: 1)")
     s.add_argument("--device", default="cpu",
                    help="where populations train: cpu, cuda or cuda:<index> (default: cpu; recorded per record)")
     s.add_argument("--force", action="store_true",
@@ -79,11 +80,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             state = "run" if args.force else (
                 "skip" if is_finished(job, out) else ("resume" if should_resume(job, out) else "run"))
             print(f"{state:6} {job_label(job)}  key {job.key()}  → {job.record_path(out)}")
-        if args.population > 1:
+        todo = [j for j in jobs if args.force or not is_finished(j, out)]
+        size = args.population
+        if size == "auto":
+            from gsd_bench.sweep.backends import default_workers
+            from gsd_bench.sweep.population import auto_size
+
+            size = auto_size(len(todo), default_workers(args.workers, args.cpus_per_job, len(todo)))
+        if size > 1:
             from gsd_bench.population import group_jobs
 
-            todo = [j for j in jobs if args.force or not is_finished(j, out)]
-            for group in group_jobs(todo, args.population):
+            for group in group_jobs(todo, size):
                 if len(group) > 1:
                     print(f"population of {len(group)} on {args.device}: " + ", ".join(job_label(j) for j in group))
         return 0

@@ -88,7 +88,7 @@ def sweep(
     timeout_s: float | None = None,
     progress: bool = True,
     force: bool = False,
-    population: int = 1,
+    population: int | str = 1,
     device: str = "cpu",
 ) -> SweepSummary:
     """Run every unfinished job of ``jobs`` into ``out``; returns what happened to each.
@@ -98,21 +98,29 @@ def sweep(
     counts as unfinished too (see ``is_stale``). Code changes are covered by neither: re-run with
     ``force`` after changing code that alters numbers.
 
-    ``population`` > 1 trains up to that many jobs that differ only in seed (and numeric
-    options) as one batched population on ``device`` (``gsd_bench.sweep.population``); every job
-    still gets its own record, outcome, retries and checkpoint, as without it."""
+    ``population`` > 1 (``"auto"``: ``sweep.population.auto_size``) trains up to that many jobs
+    that differ only in seed (and numeric options) as one batched population on ``device``
+    (``gsd_bench.sweep.population``); every job still gets its own record, outcome, retries and
+    checkpoint, as without it."""
     from gsd_bench.runner import check_writable
 
     out = Path(out).resolve()
     check_writable(out)
     if retries < 0:
         raise SweepError("--retries must be ≥ 0")
-    if population < 1:
-        raise SweepError("--population must be ≥ 1")
-    if population > 1 and backend != "local":
+    if population != "auto" and (not isinstance(population, int) or population < 1):
+        raise SweepError(f"--population must be ≥ 1 or 'auto', got {population!r}")
+    if population == "auto" and backend != "local":
+        population = 1  # auto batches only where it can: populations run on the local backend
+    if population != "auto" and population > 1 and backend != "local":
         raise SweepError("--population runs on the local backend only (not yet on Ray)")
     t0 = time.perf_counter()
     outcomes, queue = _plan(jobs, out, force=force)
+    if population == "auto":
+        from gsd_bench.sweep.backends import default_workers
+        from gsd_bench.sweep.population import auto_size
+
+        population = auto_size(len(queue), default_workers(workers, cpus_per_job, len(queue)))
     if population > 1:
         from gsd_bench.sweep.population import group_pending
 

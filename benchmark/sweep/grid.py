@@ -30,6 +30,11 @@ def number_arg(kind: type, low: float, *, inclusive: bool = True, high: float = 
     return parse
 
 
+def population_arg(text: str) -> int | str:
+    """``--population``: a size ≥ 1, or ``auto`` (``sweep.population.auto_size``)."""
+    return "auto" if text == "auto" else number_arg(int, 1, high=1024)(text)
+
+
 MAX_SWEEP_SEEDS = 10_000
 """At most this many seeds per sweep (a typo like 0-99999999 must not allocate a huge grid)."""
 

@@ -18,6 +18,18 @@ from collections import deque
 from gsd_bench.sweep.backends import Pending
 
 
+AUTO_MAX = 16
+"""The largest population ``--population auto`` forms on CPU."""
+
+
+def auto_size(n_jobs: int, workers: int) -> int:
+    """``--population auto``: the population size that keeps every worker busy — ⌈jobs / workers⌉,
+    at most ``AUTO_MAX``. Measured on CPU (docs/population.md): a population of 5 does 1.34–1.43×
+    the work per CPU-second of 5 single runs, while a worker left idle halves a 2-core machine's
+    throughput, so batching must never leave a worker without a task (5 seeds on 2 workers: 3 + 2)."""
+    return max(1, min(AUTO_MAX, -(-n_jobs // max(1, workers))))
+
+
 def group_pending(queue: deque[Pending], size: int, *, device: str = "cpu") -> deque[Pending]:
     """The queue with its jobs in population tasks of at most ``size`` members (order kept)."""
     from gsd_bench.population import group_jobs

@@ -148,6 +148,21 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
         if not records:
             raise ConfigError(f"no records of the methods {', '.join(methods)}")
     records, budget = _select_tier(records, budget)
+
+    def labels(ax) -> tuple[str, str]:
+        log = _needs_log_axis(ax)
+        return ("normalised return (higher is better)",
+                f"{stat} recovery error, K = {k} (lower is better{', log scale' if log else ''})")
+
+    fig = _scatter_panels(records, lambda r: r.normalized_return, lambda r: r.recovery_error[stat][str(k)], labels)
+    fig.suptitle(f"{title or 'Recovery vs task performance'} — budget tier {budget}, mean ± s.e. over seeds",
+                 fontsize=10)
+    return save(fig, out)
+
+
+def _scatter_panels(records: list[RunRecord], x_of, y_of, labels):
+    """One panel per (domain, split): each method's mean ± s.e. over seeds of (x_of, y_of), named
+    beside its point; ``labels(ax)`` → (x label, y label), asked once the points are drawn."""
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
@@ -159,20 +174,18 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
             mine = [r for r in recs if r.label == m]
             if not mine:
                 continue
-            x, xe, _ = mean_se(r.normalized_return for r in mine)
-            y, ye, _ = mean_se(r.recovery_error[stat][str(k)] for r in mine)
+            x, xe, _ = mean_se(x_of(r) for r in mine)
+            y, ye, _ = mean_se(y_of(r) for r in mine)
             ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
                         label=m)
             ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
-        log = _needs_log_axis(ax)
+        xlabel, ylabel = labels(ax)
         ax.set_title(f"{domain} / {split}", fontsize=9)
-        ax.set_xlabel("normalised return (higher is better)")
-        ax.set_ylabel(f"{stat} recovery error, K = {k} (lower is better{', log scale' if log else ''})")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     _figure_legend(fig, axes)
-    fig.suptitle(f"{title or 'Recovery vs task performance'} — budget tier {budget}, mean ± s.e. over seeds",
-                 fontsize=10)
-    return save(fig, out)
+    return fig
 
 
 def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, x: str, y: str,
@@ -186,26 +199,7 @@ def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *,
     if not records:
         raise ConfigError(f"no records hold both extra metrics {x!r} and {y!r}")
     records, budget = _select_tier(records, budget)
-    plt = pyplot()
-    cells = _cells(records)
-    methods = _methods(records)
-    style = _colors(methods, _reference_ranks(records))
-    fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
-                             layout="constrained")
-    for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
-        for m in methods:
-            mine = [r for r in recs if r.label == m]
-            if not mine:
-                continue
-            mx, mxe, _ = mean_se(r.extra_metrics[x] for r in mine)
-            my, mye, _ = mean_se(r.extra_metrics[y] for r in mine)
-            ax.errorbar(mx, my, xerr=mxe or 0.0, yerr=mye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
-                        label=m)
-            ax.annotate(m, (mx, my), textcoords="offset points", xytext=(4, 4), fontsize=7)
-        ax.set_title(f"{domain} / {split}", fontsize=9)
-        ax.set_xlabel(x.replace("_", " "))
-        ax.set_ylabel(y.replace("_", " "))
-        ax.grid(alpha=0.3)
-    _figure_legend(fig, axes)
+    fig = _scatter_panels(records, lambda r: r.extra_metrics[x], lambda r: r.extra_metrics[y],
+                          lambda ax: (x.replace("_", " "), y.replace("_", " ")))
     fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)

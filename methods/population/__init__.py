@@ -5,6 +5,7 @@ computation (docs/population.md).
 - ``optim``: one Adam over stacked tensors, per-member gradient clipping, per-member streams;
 - ``envs``: P × n environment copies as one batched environment;
 - ``objectives``: the losses and update steps over member-batched tensors;
+- ``rollout``: the member-axis rollout buffer, batch and rollout collection;
 - ``loop``: ``PopulationOnline``, Algorithm 2 for a population;
 - ``methods``: the per-method hooks (IG, IG+Con, IG+ConDist, GSD, IG+Lipz, IG+ConDist+Lipz) and
   ``population_class``.

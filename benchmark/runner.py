@@ -61,14 +61,29 @@ class JobSpec:
     seed: int = 0
     budget: str = "quick"
     overrides: dict[str, str] = field(default_factory=dict)
+    folder: str = ""
+    """Where, not what: a sub-folder of the results folder that holds this job's files (a tuning
+    grid's point, ``<out>/<point>/``); not part of ``key()``, so a record keeps its key wherever
+    the sweep that made it was rooted."""
+
+    def __post_init__(self) -> None:
+        parts = Path(self.folder).parts
+        if Path(self.folder).is_absolute() or ".." in parts:
+            raise ConfigError(f"a job's folder must be a relative path inside the results folder, got {self.folder!r}")
 
     def key(self) -> str:
         """A stable hash of the spec (sweeps use it to skip finished runs)."""
-        blob = json.dumps(asdict(self), sort_keys=True).encode()
+        fields = asdict(self)
+        del fields["folder"]
+        blob = json.dumps(fields, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
+    def root(self, out: Path) -> Path:
+        """The results folder this job's record tree hangs from: ``out``, or its ``folder`` in it."""
+        return Path(out) / self.folder
+
     def run_dir(self, out: Path) -> Path:
-        return Path(out) / self.domain / self.split / _safe(self.method)
+        return self.root(out) / self.domain / self.split / _safe(self.method)
 
     def record_path(self, out: Path) -> Path:
         return self.run_dir(out) / f"seed{self.seed}.json"
@@ -308,7 +323,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "overrides": dict(job.overrides),
         "config": method_config(method),
         "diagnostics": method_diagnostics(method),
-        "checkpoint": str(job.checkpoint_dir(out).relative_to(out)) if saved else None,
+        "checkpoint": str(job.checkpoint_dir(out).relative_to(job.root(out))) if saved else None,
         "versions": versions(),
         "git_commit": git_commit(),
         "command": command if command is not None else list(sys.argv),

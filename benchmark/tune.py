@@ -3,8 +3,10 @@
 Each method's sweep lists come from its domain preset (``"sweeps"`` in
 ``methods/presets/<domain>.json``: a key's list, or one list per split); only keys that are fields
 of the method's config count, so IG sweeps λ_I while GSD and the Lipz variants sweep λ_I × λ_C.
-Every grid point is an ordinary sweep into its own folder ``<out>/<point>/`` (a folder holds one
-record per method and seed), so resuming, retries and staleness work as in ``gsd-bench sweep``.
+Every grid point's records live in its own folder ``<out>/<point>/`` (a folder holds one record
+per method and seed); the whole grid is one sweep (each job names its point's folder), so
+resuming, retries and staleness work as in ``gsd-bench sweep``, and ``--population`` batches a
+method's points as well as its seeds.
 
 Then one config per (method, domain, split, tier) is selected by a declared rule:
 
@@ -79,6 +81,24 @@ def _text(value: Any) -> str:
 def point_label(overrides: dict[str, str]) -> str:
     """A grid point's folder name, e.g. ``lambda_c=0.5,lambda_i=0.99`` (``preset`` for none)."""
     return ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "preset"
+
+
+def grid_jobs(methods: list[str], domains: list[str], splits: list[str], seeds: list[int], budget: str) -> list:
+    """Every job of the grids, each in its point's folder (``JobSpec.folder``): one sweep runs
+    them all, so ``--population`` can batch a method's grid points together (the points differ
+    only in numbers in the losses). Ordered domain, split, method, point, seed — a population
+    groups consecutive jobs."""
+    from gsd_bench.sweep import expand_grid
+
+    jobs = []
+    for d in domains:
+        for s in splits:
+            for m in methods:
+                for point in grid_points(m, d, s):
+                    label = point_label(point)
+                    jobs += [dataclasses.replace(j, folder=label)
+                             for j in expand_grid([m], [d], [s], seeds, budget, {m: point})]
+    return jobs
 
 
 @dataclass(frozen=True)
@@ -188,7 +208,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--address", help="Ray cluster address")
     s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1, help="retries of a failed job (default: 1)")
     s.add_argument("--population", type=population_arg, default=1, metavar="P",
-                   help="train up to P seeds of a grid point as one batched population, or auto (gsd-bench "
+                   help="train up to P jobs of a method (its seeds and grid points) as one batched population, or auto (gsd-bench "
                         "sweep --population; default: 1)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
@@ -199,7 +219,7 @@ def add_parser(subparsers) -> None:
 def cmd_tune(args: argparse.Namespace) -> int:
     from gsd_bench.io import atomic_write_json
     from gsd_bench.records import read_records as load_records
-    from gsd_bench.sweep import check_jobs, expand_grid, parse_seeds, print_summary, split_list, sweep
+    from gsd_bench.sweep import check_jobs, parse_seeds, print_summary, split_list, sweep
 
     methods, domains, splits = split_list(args.methods), split_list(args.domains), split_list(args.splits)
     for name, values in (("--methods", methods), ("--domains", domains), ("--splits", splits)):
@@ -207,26 +227,21 @@ def cmd_tune(args: argparse.Namespace) -> int:
             raise argparse.ArgumentTypeError(f"{name} lists nothing")
     seeds = parse_seeds(args.seeds)
     out = Path(args.out)
-    by_point: dict[str, list] = {}
-    for d in domains:
-        for s in splits:
-            for m in methods:
-                for point in grid_points(m, d, s):
-                    by_point.setdefault(point_label(point), []).extend(
-                        expand_grid([m], [d], [s], seeds, args.budget, {m: point}))
-    jobs = [j for js in by_point.values() for j in js]
+    jobs = grid_jobs(methods, domains, splits, seeds, args.budget)
     check_jobs(jobs)
     if args.dry_run:
+        by_point: dict[str, list] = {}
+        for j in jobs:
+            by_point.setdefault(j.folder, []).append(j)
         for label, js in by_point.items():
             print(f"{label}: {len(js)} jobs ({', '.join(sorted({j.method for j in js}))}) → {out / label}")
         return 0
     failed = 0
     if not args.select_only:
-        for label, js in by_point.items():
-            summary = sweep(js, out / label, backend=args.backend, workers=args.workers, retries=args.retries,
-                            address=args.address, progress=not args.no_progress, population=args.population)
-            print_summary(summary)
-            failed += len(summary.failed)
+        summary = sweep(jobs, out, backend=args.backend, workers=args.workers, retries=args.retries,
+                        address=args.address, progress=not args.no_progress, population=args.population)
+        print_summary(summary)
+        failed = len(summary.failed)
     wanted = {(j.method, j.domain, j.split, j.budget, json.dumps(j.overrides, sort_keys=True)) for j in jobs}
     records = [r for r in load_records(out) if (r["method"], r["domain"], r["split"], r["budget"],
                                                 json.dumps(r.get("overrides") or {}, sort_keys=True)) in wanted]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import subprocess
@@ -238,6 +239,17 @@ def test_ray_backend_sweep_crash_and_idempotence(tmp_path, toys, monkeypatch):
         before = mtimes(tmp_path)
         second = sw.sweep(jobs, tmp_path, backend="ray", progress=False)
         assert len(second.skipped) == 5 and mtimes(tmp_path) == before
+        # a population is one Ray task; its members' records come back to the driver, each with
+        # the numbers of its single run
+        from test_population import FAST, _same_numbers
+
+        gsd = [dataclasses.replace(j, overrides=dict(FAST)) for j in smoke_jobs(["gsd"])]
+        pop = sw.sweep(gsd, tmp_path / "pop", backend="ray", progress=False, population=2)
+        single = sw.sweep(gsd, tmp_path / "single", workers=1, progress=False)
+        assert len(pop.done) == len(single.done) == 2
+        for job in gsd:
+            a, b = (json.loads(job.record_path(tmp_path / d).read_text()) for d in ("pop", "single"))
+            assert a["population"]["size"] == 2 and not _same_numbers(a, b)
     finally:
         ray.shutdown()
 

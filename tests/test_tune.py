@@ -98,3 +98,41 @@ def test_select_only_without_records_is_a_clear_error(tmp_path, capsys):
                  "--out", str(tmp_path / "empty"), "--select-only"])
     assert code == 2
     assert "no finished records" in capsys.readouterr().err
+
+
+def test_tune_batches_grid_points_into_one_population_and_keeps_the_point_folders(tmp_path, monkeypatch):
+    from test_population import FAST, _same_numbers
+
+    # given two GSD grid points (λ_C 0.5 and 2.0) × two seeds
+    points = [{"lambda_c": "0.5", **FAST}, {"lambda_c": "2.0", **FAST}]
+    monkeypatch.setattr(tune, "grid_points", lambda m, d, s: points)
+    args = ["tune", "--methods", "gsd", "--domains", "pointmaze", "--splits", "extrapolation", "--seeds", "0-1",
+            "--budget", "smoke", "--workers", "1", "--no-progress"]
+    # when the grid runs as populations of 4, and again one job at a time
+    assert main(args + ["--out", str(tmp_path / "pop"), "--population", "4"]) == 0
+    assert main(args + ["--out", str(tmp_path / "single")]) == 0
+    for overrides in points:
+        label = tune.point_label(overrides)
+        for seed in (0, 1):
+            rel = f"{label}/pointmaze/extrapolation/gsd/seed{seed}.json"
+            pop, single = (json.loads((tmp_path / d / rel).read_text()) for d in ("pop", "single"))
+            # then all four jobs trained as one population across both points, each record in its point's folder
+            assert pop["population"]["size"] == 4 and "population" not in single
+            # with the numbers (and job key) its single run has
+            assert not _same_numbers(pop, single), rel
+    # and both selections agree
+    sel = [json.loads((tmp_path / d / "selection.json").read_text())["selected"] for d in ("pop", "single")]
+    assert [e["overrides"] for e in sel[0]] == [e["overrides"] for e in sel[1]]
+
+
+def test_a_jobs_folder_places_it_without_changing_its_key(tmp_path):
+    from gsd_bench.runner import ConfigError, JobSpec
+
+    plain = JobSpec(method="ig", overrides={"lambda_i": "0.9"})
+    placed = JobSpec(method="ig", overrides={"lambda_i": "0.9"}, folder="lambda_i=0.9")
+    assert placed.key() == plain.key()
+    assert placed.record_path(tmp_path) == plain.record_path(tmp_path / "lambda_i=0.9")
+    assert placed.checkpoint_dir(tmp_path) == plain.checkpoint_dir(tmp_path / "lambda_i=0.9")
+    for bad in ("../elsewhere", "/abs"):
+        with pytest.raises(ConfigError, match="relative path"):
+            JobSpec(method="ig", folder=bad)

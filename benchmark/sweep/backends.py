@@ -205,7 +205,9 @@ class RayBackend:
     """Ray tasks with per-job CPU/GPU requests, on the cluster at ``address`` or a local instance.
 
     Results come back to the driver, which writes any record missing from its results folder, so
-    the cluster need not share a filesystem (resuming a job on another node does need one).
+    the cluster need not share a filesystem (resuming a job on another node does need one). A
+    population (``--population``) is one Ray task with the job's CPU/GPU request; its members'
+    records come back with its result.
     """
 
     name = "ray"
@@ -248,12 +250,12 @@ class RayBackend:
         return len(self.inflight)
 
     def submit(self, task: Pending) -> None:
-        if task.group is not None:
-            raise SweepError("--population runs on the local backend only (not yet on Ray)")
         task.started = time.monotonic()
+        population = ({"group": [asdict(p.job) for p in task.group], "device": task.device}
+                      if task.group is not None else {})  # one Ray task trains the whole population
         ref = self._remote.options(num_cpus=self.cpus, num_gpus=self.gpus).remote(
             asdict(task.job), str(self.out), resume=task.resume, attempt=task.attempt,
-            threads=max(1, int(self.cpus)), return_record=True, force=task.force)
+            threads=max(1, int(self.cpus)), return_record=True, force=task.force, **population)
         self.inflight[ref] = task
 
     def wait(self) -> list[tuple[Pending, Attempt]]:
@@ -270,16 +272,19 @@ class RayBackend:
             except self.ray.exceptions.RayError as exc:
                 result = Attempt.failed(f"{type(exc).__name__}: {str(exc).strip()[:2000]}",
                                         wall_time_s=task.running_for())
-            if result.record is not None and (task.force or not is_finished(task.job, self.out)):
-                write_record(task.job.record_path(self.out), result.record)
-            finished.append((task, result.without_record()))
+            for member, attempt in _per_member(task, result):  # a population's records come back per member
+                if attempt.record is not None and (member.force or not is_finished(member.job, self.out)):
+                    write_record(member.job.record_path(self.out), attempt.record)
+                finished.append((member, attempt.without_record()))
         if self.timeout_s:
             for ref, task in list(self.inflight.items()):
-                if task.running_for() > self.timeout_s:
+                limit = self.timeout_s * len(task.members())  # a population gets --timeout per member
+                if task.running_for() > limit:
                     self.ray.cancel(ref, force=True)
                     self.inflight.pop(ref)
-                    finished.append((task, Attempt.failed(f"timed out after {self.timeout_s:g} s (task cancelled)",
-                                                          wall_time_s=task.running_for())))
+                    failed = Attempt.failed(f"timed out after {limit:g} s (task cancelled)",
+                                            wall_time_s=task.running_for())
+                    finished += _per_member(task, failed)
         return finished
 
 

@@ -110,26 +110,21 @@ def sweep(
         raise SweepError("--retries must be ≥ 0")
     if population != "auto" and (not isinstance(population, int) or population < 1):
         raise SweepError(f"--population must be ≥ 1 or 'auto', got {population!r}")
-    if population == "auto" and backend != "local":
-        population = 1  # auto batches only where it can: populations run on the local backend
-    if population != "auto" and population > 1 and backend != "local":
-        raise SweepError("--population runs on the local backend only (not yet on Ray)")
     t0 = time.perf_counter()
     outcomes, queue = _plan(jobs, out, force=force)
-    if population == "auto":
-        from gsd_bench.sweep.backends import default_workers
-        from gsd_bench.sweep.population import auto_size
-
-        population = auto_size(len(queue), default_workers(workers, cpus_per_job, len(queue)))
-    if population > 1:
-        from gsd_bench.sweep.population import group_pending
-
-        queue = group_pending(queue, population, device=device)
     slots = 0
     if queue:
         runner = make_backend(backend, out, workers=workers, n_jobs=len(queue), cpus_per_job=cpus_per_job,
                               gpus_per_job=gpus_per_job, address=address, timeout_s=timeout_s)
         slots = runner.slots
+        if population == "auto":  # sized by the tasks this backend runs at once (Ray: the cluster's)
+            from gsd_bench.sweep.population import auto_size
+
+            population = auto_size(len(queue), slots)
+        if population > 1:
+            from gsd_bench.sweep.population import group_pending
+
+            queue = group_pending(queue, population, device=device)
         _drive(queue, outcomes, out, retries, progress, runner, force=force)
     return SweepSummary(outcomes=list(outcomes.values()), out=out, backend=backend, workers=slots,
                         wall_time_s=time.perf_counter() - t0)

@@ -162,5 +162,5 @@ def sweep_command(methods: list[str], domain: str, split: str, seeds: list[int],
 
 
 def job_label(job: JobSpec) -> str:
-    """How progress lines name a job: ``domain/split/method seed N``."""
-    return f"{job.domain}/{job.split}/{job.method} seed {job.seed}"
+    """How progress lines name a job: ``[folder/]domain/split/method seed N``."""
+    return f"{job.folder + '/' if job.folder else ''}{job.domain}/{job.split}/{job.method} seed {job.seed}"

@@ -60,8 +60,8 @@ def failed_path(job: JobSpec, out: Path) -> Path:
 
 
 def lock_path(job: JobSpec, out: Path) -> Path:
-    rel = job.record_path(out).relative_to(out).with_suffix("")
-    return Path(out) / ".locks" / ("--".join(rel.parts) + ".lock")
+    rel = job.record_path(out).relative_to(job.root(out)).with_suffix("")
+    return job.root(out) / ".locks" / ("--".join(rel.parts) + ".lock")
 
 
 # --------------------------------------------------------------------------- what is on disk

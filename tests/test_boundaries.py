@@ -80,14 +80,35 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
+KNOWN_CROSSINGS = {
+    "plots/cli.py": {"gsd_bench.sweep.stale"},
+}
+"""Imports that cross a layer, found once submodules counted (session 7), left for later: the
+plots' command line leaves stale records out through ``sweep.stale.drop_stale``, whose rule (a
+record's config against its method's current preset) sits with the sweep's skip logic; it belongs
+below records and plots. Remove an entry when its cause is gone."""
+
+
 def test_records_flow_one_way_into_tables_and_figures():
     # records, display and statistics are read by the leaderboard and the plots, never the reverse;
     # the leaderboard draws its figures through plots, and plots knows nothing of tables
     above = {"gsd_bench.leaderboard", "gsd_bench.plots", "gsd_bench.orderings", "gsd_bench.selections",
              "gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.cli"}
     for name in ("records", "display", "statistics"):
-        assert not _imports(CORE / f"{name}.py") & above, name
+        assert not _crossing(_imports(CORE / f"{name}.py"), above), name
     for path in sorted((CORE / "plots").glob("*.py")):
-        assert not _imports(path) & (above - {"gsd_bench.plots"}), path.name
+        known = KNOWN_CROSSINGS.get(f"plots/{path.name}", set())
+        assert _crossing(_imports(path), above - {"gsd_bench.plots"}) <= known, path.name
     for name in ("orderings", "selections"):
-        assert "gsd_bench.leaderboard" not in _imports(CORE / f"{name}.py"), name
+        assert not _crossing(_imports(CORE / f"{name}.py"), {"gsd_bench.leaderboard"}), name
+
+
+def _crossing(imported: set[str], banned: set[str]) -> set[str]:
+    """The imports that are a banned module or one of its submodules (``gsd_bench.leaderboard.tables``)."""
+    return {m for m in imported if any(m == b or m.startswith(b + ".") for b in banned)}
+
+
+def test_a_submodule_import_counts_as_a_crossing():
+    assert _crossing({"gsd_bench.leaderboard.tables", "gsd_bench.records"}, {"gsd_bench.leaderboard"}) == {
+        "gsd_bench.leaderboard.tables"}
+    assert not _crossing({"gsd_bench.leaderboards_x"}, {"gsd_bench.leaderboard"})

@@ -24,9 +24,10 @@ AUTO_MAX = 16
 
 def auto_size(n_jobs: int, workers: int) -> int:
     """``--population auto``: the population size that keeps every worker busy — ⌈jobs / workers⌉,
-    at most ``AUTO_MAX``. Measured on CPU (docs/population.md): a population of 5 does 1.34–1.43×
-    the work per CPU-second of 5 single runs, while a worker left idle halves a 2-core machine's
-    throughput, so batching must never leave a worker without a task (5 seeds on 2 workers: 3 + 2)."""
+    at most ``AUTO_MAX``. Measured on CPU (docs/population.md): a population of 5 does 1.41–1.59×
+    the work per CPU-second of 5 single runs on an idle machine (1.34–1.43× under load), while a
+    worker left idle halves a 2-core machine's throughput, so batching must never leave a worker
+    without a task (5 seeds on 2 workers: 3 + 2)."""
     return max(1, min(AUTO_MAX, -(-n_jobs // max(1, workers))))
 
 

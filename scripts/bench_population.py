@@ -20,13 +20,27 @@ The population's members are checked against the single runs bit for bit (every 
 parameter) after each round — a speed-up that changes the numbers is not one (the exit status is
 1 if they differ, unless ``--fast`` asked for the inexact path).
 
+With ``--floor`` it also estimates how far batching could go at all without changing the numbers.
+Every call of a network compute kernel (``KERNELS``: the matrix products and the activation
+functions with their backward) is logged, by shape, through a ``TorchDispatchMode`` during one
+more pass of each side; each distinct call is then timed alone (a tight loop on random inputs of
+the logged shapes and strides) and the logs are priced at those times. That is the kernels' cost
+without any dispatch, autograd, optimiser or copying around them — work whose count of
+floating-point operations a population does not change. Every side's environment stepping is
+timed too (``step`` and ``reset``, process CPU time). A population can at best remove everything
+else, so its whole-fit ratio is at most ``single fit / (single runs' kernels + population's env)``;
+the population's own kernel cost shows what batching does to the kernels themselves (the member
+axis moves activations out of the cores' caches).
+
     python scripts/bench_population.py [--domains pointmaze,drivelaneshift,halfcheetah] [--members 5]
-        [--iterations 3] [--rounds 2] [--method gsd] [--set key=value ...] [--fast] [--json out.json]
+        [--iterations 3] [--rounds 2] [--method gsd] [--set key=value ...] [--fast] [--floor] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import dataclasses
 import json
 import os
 import statistics
@@ -36,6 +50,7 @@ import time
 os.environ.setdefault("GSD_BENCH_SIM_THREADS", "1")  # before any domain import
 
 import torch  # noqa: E402
+from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402
 
 from gsd_bench import demos  # noqa: E402
 from gsd_bench.api import Budget  # noqa: E402
@@ -46,6 +61,40 @@ from gsd_bench.plugins import make_method  # noqa: E402
 from gsd_bench.runner import make_task  # noqa: E402
 
 DOMAINS = ("pointmaze", "drivelaneshift", "halfcheetah")
+
+KERNELS = frozenset({
+    "aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm", "aten::mv", "aten::addmv", "aten::dot", "aten::vdot",
+    "aten::tanh", "aten::tanh_backward", "aten::relu", "aten::clamp_min", "aten::threshold_backward",
+})
+"""Compute kernels of the networks (``--floor``): their work is the same in P single runs and in one
+population of P, so batching cannot shrink it."""
+
+
+class _EnvClock:
+    """CPU seconds spent in the environments' ``step`` and ``reset`` of the tasks it made (each env
+    instance's methods are wrapped in place, so its class — which the population checks — stays)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def task(self, task):
+        def make_env(num_envs: int, seed: int):
+            env = task.make_env(num_envs, seed)
+            for name in ("step", "reset"):
+                setattr(env, name, self._timed(getattr(env, name)))
+            return env
+
+        return dataclasses.replace(task, make_env=make_env)
+
+    def _timed(self, fn):
+        def timed(*a, **kw):
+            t0 = time.process_time()
+            try:
+                return fn(*a, **kw)
+            finally:
+                self.seconds += time.process_time() - t0
+
+        return timed
 
 
 def _setup(domain: str, method: str, overrides: dict[str, str], iterations: int, split: str):
@@ -148,11 +197,78 @@ def bench(domain: str, args) -> dict:
               flush=True)
     loop_ratios = [p / s for p, s in zip(rates["population_loop"], rates["single_loop"])]
     fit_ratios = [p / s for p, s in zip(rates["population_fit"], rates["single_fit"])]
-    return {"domain": domain, "method": args.method, "members": args.members, "iterations": args.iterations,
+    floor = _floor(args, overrides, seeds, task, train, budget, steps) if args.floor else {}
+    return {**floor, "domain": domain, "method": args.method, "members": args.members, "iterations": args.iterations,
             "env_steps_per_run": budget.env_steps, "update_interval": cfg["update_interval"],
             **{f"{k}_steps_per_cpu_s": statistics.median(v) for k, v in rates.items()},
             "loop_ratio_median": statistics.median(loop_ratios), "loop_ratios": loop_ratios,
             "fit_ratio_median": statistics.median(fit_ratios), "fit_ratios": fit_ratios, "bit_identical": identical}
+
+
+class _KernelLog(TorchDispatchMode):
+    """Counts the ``KERNELS`` calls by (op, tensor shapes and strides, other arguments)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: collections.Counter = collections.Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        if f"aten::{func.overloadpacket.__name__}" in KERNELS:
+            sig = tuple(("T", tuple(a.shape), a.stride(), a.dtype) if isinstance(a, torch.Tensor) else ("V", a)
+                        for a in args)
+            self.calls[(func, sig, tuple(sorted(kwargs.items())))] += 1
+        return func(*args, **kwargs)
+
+
+def _price(calls: collections.Counter) -> dict[str, float]:
+    """CPU seconds of the logged kernel calls, each distinct call timed alone; by op name."""
+    gen = torch.Generator().manual_seed(0)
+    cost: dict[str, float] = collections.defaultdict(float)
+    for (func, sig, kw), count in calls.items():
+        args = []
+        for a in sig:
+            if a[0] == "T":
+                size = 1 + sum((n - 1) * st for n, st in zip(a[1], a[2])) if all(a[1]) else 0
+                flat = torch.empty(size, dtype=a[3])
+                if flat.dtype.is_floating_point:
+                    flat.normal_(generator=gen)
+                args.append(flat.as_strided(a[1], a[2]))  # expanded (stride-0) inputs stay expanded
+            else:
+                args.append(a[1])
+        func(*args, **dict(kw))  # warm
+        reps, t0 = 0, time.process_time()
+        while reps < 3 or time.process_time() - t0 < 0.02:
+            func(*args, **dict(kw))
+            reps += 1
+        cost[func.overloadpacket.__name__] += count * (time.process_time() - t0) / reps
+    return dict(cost)
+
+
+def _floor(args, overrides, seeds, task, train, budget, steps) -> dict:
+    """The ``--floor`` estimate (module docstring): one unprofiled pass of each side for the fit
+    and the env time, one logged pass of each side for the kernel calls."""
+    single_env, pop_env = _EnvClock(), _EnvClock()
+    ts, _, _ = _singles(args.method, overrides, seeds, single_env.task(task), train, budget)
+    tp, _, _ = _population(args.method, overrides, seeds, pop_env.task(task), train, budget, exact=not args.fast)
+    logs = {"single": _KernelLog(), "population": _KernelLog()}
+    with logs["single"]:
+        _singles(args.method, overrides, seeds, task, train, budget)
+    with logs["population"]:
+        _population(args.method, overrides, seeds, task, train, budget, exact=not args.fast)
+    priced = {side: _price(log.calls) for side, log in logs.items()}
+    ks, kp = sum(priced["single"].values()), sum(priced["population"].values())
+    bound = ts / (ks + pop_env.seconds)
+    top = ", ".join(f"{op} {sec:.2f} → {priced['population'].get(op, 0.0):.2f}"
+                    for op, sec in sorted(priced["single"].items(), key=lambda kv: -kv[1])[:4])
+    print(f"  floor: single runs' fit {ts:.2f} CPU-s (env {single_env.seconds:.2f}, network kernels {ks:.2f}); "
+          f"population's fit {tp:.2f} (env {pop_env.seconds:.2f}, kernels {kp:.2f}; by op, single → population: "
+          f"{top}); best whole-fit ratio without changing the numbers ≈ {bound:.2f} (measured here {ts / tp:.2f})",
+          flush=True)
+    return {"floor_single_fit_cpu_s": ts, "floor_single_env_cpu_s": single_env.seconds,
+            "floor_single_kernel_cpu_s": ks, "floor_population_fit_cpu_s": tp,
+            "floor_population_env_cpu_s": pop_env.seconds, "floor_population_kernel_cpu_s": kp,
+            "floor_kernels_by_op": priced, "floor_fit_ratio_bound": bound, "floor_fit_ratio_measured": ts / tp}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -168,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fast", action="store_true",
                    help="the population's exact=False path (one baddbmm for one-output layers too; CUDA's "
                         "default): not bit-identical to single runs on CPU")
+    p.add_argument("--floor", action="store_true",
+                   help="also estimate the best ratio batching could reach without changing the numbers "
+                        "(one profiled pass of the single runs; see the module docstring)")
     p.add_argument("--json", help="also write the results as JSON here")
     args = p.parse_args(argv)
     if args.iterations < 2:

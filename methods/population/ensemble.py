@@ -6,13 +6,17 @@ modules (``ensemble_of``), so member k starts from exactly the weights a single 
 k's seed starts from, and ``member_state(k)`` is a state dict the single-run module loads.
 Inputs and outputs carry the member axis first: (P, B, …).
 
-Why the numbers match a single run bit for bit (measured on this torch, CPU; tests/test_population.py):
+Why the numbers match a single run bit for bit (measured on this torch, CPU, on an AVX-512 Intel
+and an AVX2 AMD machine; tests/test_population.py):
 
-- a linear layer with ≥ 2 outputs is ``torch.baddbmm`` over the member axis, which on CPU runs
-  member k's product as the same BLAS call as ``F.linear`` on member k's rows, forward and backward;
-- a linear layer with one output (value heads, discriminators) is *not*: ``F.linear`` there is a
-  matrix-vector product whose summation order ``baddbmm`` does not reproduce (differences of
-  ~1e-7), so with ``exact=True`` (the CPU default) it is P ``F.linear`` calls on ``unbind`` views;
+- with ``exact=True`` (the CPU default) a linear layer is P ``F.linear`` calls on ``unbind`` views
+  of the stacked input, weight and bias, stacked again: member k runs its single run's ``addmm``
+  forward and its backward's ``mm`` calls on operands of the single run's shapes and layouts, to
+  second order (the gradient penalty). One ``torch.baddbmm`` over the member axis is not exact on
+  every CPU: on the AVX-512 machine it was at the presets' shapes, except one-output layers (a
+  matrix-vector product in ``F.linear``, ~1e-7 apart) and a few rows into few outputs, but on the
+  AVX2 machine its weight and input gradients differ in the last bit at shapes the presets use
+  (5 → 16, 4 → 100, 100 → 6 inputs → outputs);
 - reductions run along the contiguous last dimension, per member (``mean(-1)``, ``norm(dim=-1)``),
   the same kernel as a single run's reduction over its rows;
 - ``sigmoid`` and ``softplus`` go through ``elementwise`` (their vectorised and scalar CPU kernels
@@ -26,7 +30,8 @@ With ``exact=False`` (the default off the CPU) every linear layer is one ``baddb
 Spectral-normalised layers (the Lipschitz decoders of IG+Lipz and IG+ConDist+Lipz) are
 ``EnsembleSpectralLinear``: torch's ``spectral_norm`` parametrisation (power iteration on the
 u / v buffers each training forward, σ = uᵀWv, W / σ) run member by member with the single run's
-ops on tensors laid out as the single run's (own contiguous allocations), then one ``baddbmm``.
+ops on tensors laid out as the single run's (own contiguous allocations), then applied as
+``EnsembleLinear`` applies its weights.
 """
 
 from __future__ import annotations
@@ -94,7 +99,7 @@ class EnsembleLinear(Ensemble):
         self.exact = exact
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.exact and self.weight.shape[1] == 1:  # see the module docstring
+        if self.exact:  # see the module docstring
             # unbind, not x[k]: one backward node that stacks the slices' gradients, where P
             # SelectBackward nodes would each zero-fill a full-size gradient
             return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in
@@ -165,8 +170,8 @@ class EnsembleSpectralLinear(Ensemble):
     this torch's BLAS, kept because BLAS kernels may take alignment-dependent paths), and its
     gradient reaches W / σ in the single run's layout (``_GradInOwnTensor``: without it the
     members differ from their single runs by ~1e-8 after one step). The normalised
-    weights are then stacked and applied as ``EnsembleLinear`` applies its weights (one
-    ``baddbmm``; with ``exact`` one-output layers are P ``F.linear``). Parameters and buffers
+    weights are then applied as ``EnsembleLinear`` applies its weights (with ``exact``, P
+    ``F.linear`` calls; otherwise one ``baddbmm``). Parameters and buffers
     (``bias``, ``parametrizations.weight.original``, ``….0._u``, ``….0._v``) are keyed and
     ordered as the single-run layer's; ``eps`` and ``n_power_iterations`` are the members'
     (which must agree)."""
@@ -221,7 +226,7 @@ class EnsembleSpectralLinear(Ensemble):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         weights = self.normalised_weights()
-        if self.exact and weights[0].shape[0] == 1:  # see the module docstring
+        if self.exact:  # see the module docstring
             return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in zip(x.unbind(0), weights, self.bias.unbind(0))])
         return torch.baddbmm(self.bias.unsqueeze(1), x, torch.stack(weights).transpose(1, 2))
 

@@ -116,6 +116,53 @@ def test_member_wise_sigmoid_second_order_equals_each_members_own():
         assert torch.equal(g[k], g1) and torch.equal(gg[k], gg1)
 
 
+@pytest.mark.parametrize("members,rows,inp,out", [(3, 37, 5, 16), (3, 37, 16, 1), (3, 37, 16, 16), (5, 256, 100, 6),
+                                                  (2, 3, 8, 2), (3, 1000, 4, 100)])
+def test_an_ensemble_linear_is_its_members_linear_layers_to_second_order(members, rows, inp, out, monkeypatch):
+    # whichever way the shape probe decides on this CPU (one baddbmm, or P F.linear calls), and
+    # also when it is forced to the per-member path: output, gradients and a gradient penalty's
+    # second-order gradients are each member's own nn.Linear's bit for bit
+    from gsd_bench.methods.population import ensemble
+
+    def grads(layer, x, g):
+        x = x.clone().requires_grad_()
+        h = torch.tanh(layer(x))
+        (gx,) = torch.autograd.grad((h * g).sum(), x, create_graph=True)
+        (gx.pow(2).sum() + (h * g).sum()).backward()
+        return [h.detach(), gx.detach(), x.grad] + [p.grad for p in layer.parameters()]
+
+    for forced in (None, False):
+        if forced is not None:
+            monkeypatch.setattr(ensemble, "_exact_here", lambda x, out: forced)
+        torch.manual_seed(0)
+        singles = [nn.Linear(inp, out) for _ in range(members)]
+        lin = ensemble.EnsembleLinear(members, inp, out)
+        lin.load_members(singles)
+        x, g = torch.randn(members, rows, inp), torch.randn(members, rows, out)
+        batched = grads(lin, x, g)
+        for k in range(members):
+            own = grads(singles[k], x[k], g[k])
+            assert all(torch.equal(a[k], c) for a, c in zip(batched, own)), (members, rows, inp, out, forced, k)
+
+
+def test_the_shape_probe_refuses_a_batched_product_that_is_off_by_one_ulp(monkeypatch):
+    from gsd_bench.methods.population import ensemble
+
+    assert not ensemble.batched_linear_is_exact(3, 0, 4, 4, torch.float32, 1)  # nothing to compare: per member
+    real = torch.baddbmm
+    fake = type("T", (), {"__getattr__": lambda self, name: getattr(torch, name)})()
+    # one member's output one ulp off (and so its gradients): the probe must say "not exact"
+    fake.baddbmm = lambda b, x, w: real(b, x, w).index_put((torch.tensor([1]),), real(b, x, w)[1].nextafter(
+        torch.tensor(float("inf"))))
+    ensemble.batched_linear_is_exact.cache_clear()
+    monkeypatch.setattr(ensemble, "torch", fake)
+    try:
+        assert not ensemble.batched_linear_is_exact(3, 16, 8, 8, torch.float32, 1)
+    finally:
+        monkeypatch.undo()
+        ensemble.batched_linear_is_exact.cache_clear()
+
+
 def test_member_adam_and_clipping_equal_single_optimisers():
     # three single-run policy/value pairs with PPO's optimiser and clip, against their stacked twin
     torch.manual_seed(0)

@@ -9,14 +9,15 @@ Inputs and outputs carry the member axis first: (P, B, …).
 Why the numbers match a single run bit for bit (measured on this torch, CPU, on an AVX-512 Intel
 and an AVX2 AMD machine; tests/test_population.py):
 
-- with ``exact=True`` (the CPU default) a linear layer is P ``F.linear`` calls on ``unbind`` views
-  of the stacked input, weight and bias, stacked again: member k runs its single run's ``addmm``
-  forward and its backward's ``mm`` calls on operands of the single run's shapes and layouts, to
-  second order (the gradient penalty). One ``torch.baddbmm`` over the member axis is not exact on
-  every CPU: on the AVX-512 machine it was at the presets' shapes, except one-output layers (a
-  matrix-vector product in ``F.linear``, ~1e-7 apart) and a few rows into few outputs, but on the
-  AVX2 machine its weight and input gradients differ in the last bit at shapes the presets use
-  (5 → 16, 4 → 100, 100 → 6 inputs → outputs);
+- with ``exact=True`` (the CPU default) a linear layer is one ``torch.baddbmm`` over the member
+  axis where that is exactly member k's ``F.linear`` on this CPU at this shape — forward, backward
+  and second order (the gradient penalty) — and P ``F.linear`` calls on ``unbind`` views
+  otherwise (the single run's own ``addmm`` and its backward's ``mm`` calls, on operands of the
+  single run's shapes and layouts). Which one is decided by a probe per shape
+  (``batched_linear_is_exact``): ``baddbmm`` is not exact for one-output layers (a
+  matrix-vector product in ``F.linear``, ~1e-7 apart) nor for a few rows into few outputs, and
+  which other shapes it gets exactly right depends on the CPU (an AVX-512 Intel machine: all the
+  presets' others; an AVX2 AMD machine: not 5 → 16, 4 → 100 or 100 → 6);
 - reductions run along the contiguous last dimension, per member (``mean(-1)``, ``norm(dim=-1)``),
   the same kernel as a single run's reduction over its rows;
 - ``sigmoid`` and ``softplus`` go through ``elementwise`` (their vectorised and scalar CPU kernels
@@ -36,6 +37,7 @@ ops on tensors laid out as the single run's (own contiguous allocations), then a
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, Sequence
 
@@ -89,6 +91,66 @@ class Ensemble(nn.Module):
                 t.copy_(_stack([s[name] for s in states]).to(t.device))
 
 
+def _per_member_linear(x: torch.Tensor, weights: Sequence[torch.Tensor], bias: torch.Tensor) -> torch.Tensor:
+    # unbind, not x[k]: one backward node that stacks the slices' gradients, where P
+    # SelectBackward nodes would each zero-fill a full-size gradient
+    return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in zip(x.unbind(0), weights, bias.unbind(0))])
+
+
+def _probe_grads(linear: Callable, x0, w0, b0, g0) -> list[torch.Tensor]:
+    """Output, first-order gradients, and the gradients of a gradient-penalty-style second-order
+    loss of ``linear(x, w, b)`` on copies of the given tensors."""
+    out: list[torch.Tensor] = []
+    for second_order in (False, True):
+        x, w, b = (t.clone().requires_grad_() for t in (x0, w0, b0))
+        h = torch.tanh(linear(x, w, b))
+        loss = (h * g0).sum()
+        if second_order:
+            (gx,) = torch.autograd.grad(loss, x, create_graph=True)
+            out.append(gx.detach())
+            loss = gx.pow(2).sum() + loss
+        else:
+            out.append(h.detach())
+        loss.backward()
+        out += [x.grad, w.grad, b.grad]
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def batched_linear_is_exact(members: int, rows: int, inp: int, out: int, dtype: torch.dtype, threads: int) -> bool:
+    """Whether one ``baddbmm`` gives every member exactly what its own ``F.linear`` gives, on this
+    CPU at this shape: output, input/weight/bias gradients, and second-order gradients.
+
+    A GEMM's summation order depends on the shapes, the layouts, the thread count and the CPU's
+    kernels — not on the values — so one probe on random data answers for the shape (cached per
+    process). Measured: on an AVX-512 Intel machine ``baddbmm`` was exact at the presets' shapes
+    except one-output layers and a few rows into few outputs; on an AVX2 AMD machine also not at
+    5 → 16, 4 → 100 or 100 → 6. The reference is P single-run ``F.linear`` calls on tensors of
+    their own, as in P single runs."""
+    if min(members, rows, inp, out) == 0:
+        return False
+    with torch.inference_mode(False), torch.enable_grad():  # asked from rollouts under no_grad too
+        return _probe(members, rows, inp, out, dtype)
+
+
+def _probe(members: int, rows: int, inp: int, out: int, dtype: torch.dtype) -> bool:
+    gen = torch.Generator().manual_seed(0)
+    x0, w0, b0, g0 = (torch.randn(*shape, generator=gen, dtype=dtype) for shape in
+                      ((members, rows, inp), (members, out, inp), (members, out), (members, rows, out)))
+    batched = _probe_grads(lambda x, w, b: torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2)), x0, w0, b0, g0)
+    for k in range(members):
+        own = _probe_grads(F.linear, x0[k].clone(), w0[k].clone(), b0[k].clone(), g0[k].clone())
+        if not all(torch.equal(a[k], c) for a, c in zip(batched, own)):
+            return False
+    return True
+
+
+def _exact_here(x: torch.Tensor, out: int) -> bool:
+    """``batched_linear_is_exact`` for input x (P, B, inp) into ``out`` features."""
+    members, rows, inp = x.shape
+    return batched_linear_is_exact(members, rows, inp, out, x.dtype, torch.get_num_threads())
+
+
 class EnsembleLinear(Ensemble):
     """P ``nn.Linear(inp, out)``: weight (P, out, inp), bias (P, out); x (P, B, inp) → (P, B, out)."""
 
@@ -99,11 +161,8 @@ class EnsembleLinear(Ensemble):
         self.exact = exact
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.exact:  # see the module docstring
-            # unbind, not x[k]: one backward node that stacks the slices' gradients, where P
-            # SelectBackward nodes would each zero-fill a full-size gradient
-            return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in
-                                zip(x.unbind(0), self.weight.unbind(0), self.bias.unbind(0))])
+        if self.exact and not _exact_here(x, self.weight.shape[1]):  # see the module docstring
+            return _per_member_linear(x, self.weight.unbind(0), self.bias)
         return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
 
 
@@ -226,8 +285,8 @@ class EnsembleSpectralLinear(Ensemble):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         weights = self.normalised_weights()
-        if self.exact:  # see the module docstring
-            return torch.stack([F.linear(xk, wk, bk) for xk, wk, bk in zip(x.unbind(0), weights, self.bias.unbind(0))])
+        if self.exact and not _exact_here(x, weights[0].shape[0]):  # see the module docstring
+            return _per_member_linear(x, weights, self.bias)
         return torch.baddbmm(self.bias.unsqueeze(1), x, torch.stack(weights).transpose(1, 2))
 
 

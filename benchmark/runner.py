@@ -45,6 +45,28 @@ class ConfigError(ValueError):
     pass
 
 
+
+def cpu_kind() -> dict[str, str]:
+    """The CPU's vendor, model and the instruction set torch's kernels use here (e.g. AVX512,
+    AVX2): numbers are bit-for-bit repeatable on one kind of CPU, and differ in the last bits
+    (then, through training, more) on another, so a record says which it came from."""
+    import torch
+
+    info = {"vendor": "", "model": platform.processor() or platform.machine(),
+            "torch_capability": str(torch.backends.cpu.get_cpu_capability())}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "vendor_id" and not info["vendor"]:
+                    info["vendor"] = value.strip()
+                elif key.strip() == "model name":
+                    info["model"] = value.strip()
+                    break
+    except OSError:  # not Linux: the platform's own description stays
+        pass
+    return info
+
 def get_budget(spec: DomainSpec, tier: str) -> Budget:
     if tier not in TIERS:
         raise BudgetError(f"unknown budget {tier!r}; valid budgets: {', '.join(TIERS)}")
@@ -327,7 +349,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "versions": versions(),
         "git_commit": git_commit(),
         "command": command if command is not None else list(sys.argv),
-        "host": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": cpu_kind()},
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     if rescore_of is not None:

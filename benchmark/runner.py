@@ -8,6 +8,7 @@ Layout under the results folder::
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -46,6 +47,7 @@ class ConfigError(ValueError):
 
 
 
+@functools.cache  # read once per process; callers copy it
 def cpu_kind() -> dict[str, str]:
     """The CPU's vendor, model and the instruction set torch's kernels use here (e.g. AVX512,
     AVX2): numbers are bit-for-bit repeatable on one kind of CPU, and differ in the last bits
@@ -349,7 +351,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "versions": versions(),
         "git_commit": git_commit(),
         "command": command if command is not None else list(sys.argv),
-        "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": cpu_kind()},
+        "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": dict(cpu_kind())},
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     if rescore_of is not None:

@@ -151,6 +151,14 @@ def _exact_here(x: torch.Tensor, out: int) -> bool:
     return batched_linear_is_exact(members, rows, inp, out, x.dtype, torch.get_num_threads())
 
 
+def _linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, exact: bool) -> torch.Tensor:
+    """x (P, B, inp) through member k's ``weight[k]`` (out, inp) and ``bias[k]``: one ``baddbmm``,
+    or with ``exact`` P ``F.linear`` calls where the probe finds ``baddbmm`` inexact here."""
+    if exact and not _exact_here(x, weight.shape[1]):  # see the module docstring
+        return _per_member_linear(x, weight.unbind(0), bias)
+    return torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+
+
 class EnsembleLinear(Ensemble):
     """P ``nn.Linear(inp, out)``: weight (P, out, inp), bias (P, out); x (P, B, inp) → (P, B, out)."""
 
@@ -161,9 +169,7 @@ class EnsembleLinear(Ensemble):
         self.exact = exact
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.exact and not _exact_here(x, self.weight.shape[1]):  # see the module docstring
-            return _per_member_linear(x, self.weight.unbind(0), self.bias)
-        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
+        return _linear(x, self.weight, self.bias, self.exact)
 
 
 class _GradInOwnTensor(torch.autograd.Function):
@@ -284,10 +290,7 @@ class EnsembleSpectralLinear(Ensemble):
         return torch.stack(self.normalised_weights())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        weights = self.normalised_weights()
-        if self.exact and not _exact_here(x, weights[0].shape[0]):  # see the module docstring
-            return _per_member_linear(x, weights, self.bias)
-        return torch.baddbmm(self.bias.unsqueeze(1), x, torch.stack(weights).transpose(1, 2))
+        return _linear(x, torch.stack(self.normalised_weights()), self.bias, self.exact)
 
 
 def _linear_of(layers: Sequence[nn.Module], exact: bool) -> EnsembleLinear | EnsembleSpectralLinear:

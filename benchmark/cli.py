@@ -95,13 +95,24 @@ def cmd_generate_demos(args: argparse.Namespace) -> int:
     targets = [args.domain] if args.domain else domain_ids()
     out = Path(args.out) if args.out else demos.default_demos_dir()
     if args.check:
-        problems = demos.check(targets, out)
-        for p in problems:
-            print(f"MISMATCH {p}", file=sys.stderr)
-        if problems:
-            print("demos differ from what is shipped; regenerate with `gsd-bench generate-demos`", file=sys.stderr)
+        from gsd_bench.runner import cpu_kind
+
+        allowed = ("identical",) if args.strict else ("identical", "round-off")
+        failed = False
+        for r in demos.regenerate(targets, out):
+            ok = r.verdict in allowed
+            failed |= not ok
+            print(f"{'ok' if ok else 'MISMATCH'} {r.domain_id}: {r.verdict}: {r.detail}",
+                  file=sys.stdout if ok else sys.stderr)
+        if failed:
+            print("demos differ from what is shipped beyond "
+                  + ("nothing (--strict)" if args.strict else "another CPU's round-off")
+                  + "; regenerate with `gsd-bench generate-demos`, or restore the shipped files with "
+                  f"`git checkout -- {out}`", file=sys.stderr)
             return 1
-        print(f"ok: {', '.join(targets)} demos are bit-identical to {out}")
+        cpu = cpu_kind()
+        print(f"ok: {', '.join(targets)} demos regenerate {'bit for bit' if args.strict else 'as shipped'} "
+              f"on this CPU ({cpu['model']}, torch {cpu['torch_capability']})")
         return 0
     for d in targets:
         path = demos.write(d, out)
@@ -162,7 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
                               "  gsd-bench generate-demos --domain pointmaze --out /tmp/demos")
     s.add_argument("--domain", choices=domain_ids(), help="one domain (default: all)")
     s.add_argument("--out", help="demos folder (default: the repository's demos/)")
-    s.add_argument("--check", action="store_true", help="regenerate into a temp dir and verify bit-identity")
+    s.add_argument("--check", action="store_true",
+                   help="regenerate into a temp dir and compare: bit-identical, or the same up to another "
+                        "CPU's round-off (see docs/reproducibility.md)")
+    s.add_argument("--strict", action="store_true", help="with --check: demand bit-identity")
     s.set_defaults(func=cmd_generate_demos)
 
     s = sub.add_parser("evaluate", help="train (if the method learns), evaluate, write one record",
@@ -210,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "generate-demos" and args.strict and not args.check:
+        parser.error("--strict only qualifies --check; run `gsd-bench generate-demos --check --strict`")
     if args.command == "evaluate" and not (args.method or args.checkpoint):
         parser.error("evaluate needs --method M (see `gsd-bench list`) or --checkpoint PATH")
     try:

@@ -31,6 +31,8 @@ from gsd_bench.splits import check_split, sample_demo_factors
 from gsd_bench.types import Trajectory
 
 DEMO_SEED = 0
+
+
 def demo_file(domain_id: str) -> str:
     return f"{domain_id}/demos.npz"
 
@@ -145,21 +147,66 @@ def load(domain_id: str, demos_dir: Path | None = None) -> DemoSet:
         raise DemoFileError(f"demo file {path} cannot be read ({exc}); {_regenerate_hint(domain_id)}") from exc
 
 
-def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
-    """Regenerate into a temp folder and compare bytes with what is shipped: the manifest's hash
-    *and* the shipped file itself (a missing, truncated or garbage file is a problem even when
-    regeneration matches the manifest).
+# What "the same demo set, up to another CPU's round-off" means (see `compare`).
+FIRST_ACTION_ATOL = 1e-4
+"""The expert's first actions, from identical first observations, may differ by this much."""
+FACTOR_SHIFT_OF_INTERVAL = 0.25
+"""A demo's measured factor may move by this fraction of one factor interval's width."""
 
-    Returns a list of problems (empty when every file is bit-identical).
+
+@dataclass(frozen=True)
+class Regeneration:
+    """How a domain's demos regenerated on this machine compare with the shipped file.
+
+    ``verdict`` is ``identical`` (every byte), ``round-off`` (not bit-identical, but the same demo
+    set up to another CPU's floating-point round-off, amplified by the rollout: same keys, shapes
+    and dtypes, the same targets and intervals, the same first observations, first actions within
+    ``FIRST_ACTION_ATOL`` and every measured factor within ``FACTOR_SHIFT_OF_INTERVAL`` of an
+    interval's width), ``different`` (more than that) or ``damaged`` (the shipped file is missing,
+    truncated or fails its checksum).
     """
+
+    domain_id: str
+    verdict: str
+    detail: str
+
+
+def compare(domain_id: str, shipped: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> tuple[str, str]:
+    """(verdict, detail) for two generations of one domain's demos, ``identical`` aside."""
+    if sorted(shipped) != sorted(fresh):
+        return "different", f"keys {sorted(fresh)} against the shipped {sorted(shipped)}"
+    for k in shipped:
+        if shipped[k].shape != fresh[k].shape or shipped[k].dtype != fresh[k].dtype:
+            return "different", f"{k} is {fresh[k].dtype}{fresh[k].shape}, shipped {shipped[k].dtype}{shipped[k].shape}"
+    for k in ("omega_target", "interval"):
+        if not np.array_equal(shipped[k], fresh[k]):
+            return "different", f"{k} differs (these come from the seeded sampler, not from arithmetic)"
+    if not np.allclose(shipped["obs"][:, 0], fresh["obs"][:, 0], rtol=0.0, atol=1e-6):
+        return "different", "the first observations differ (resets are seeded)"
+    first = float(np.abs(shipped["acts"][:, 0] - fresh["acts"][:, 0]).max())
+    lo, hi = get_domain(domain_id).factor_range
+    width = (hi - lo) / 5
+    shift = float(np.abs(shipped["omega_measured"] - fresh["omega_measured"]).max())
+    detail = (f"first actions differ by at most {first:.2g} (bound {FIRST_ACTION_ATOL:g}); measured factors by "
+              f"at most {shift:.3g} (bound {FACTOR_SHIFT_OF_INTERVAL:g} x interval width = "
+              f"{FACTOR_SHIFT_OF_INTERVAL * width:.3g})")
+    if first > FIRST_ACTION_ATOL or shift > FACTOR_SHIFT_OF_INTERVAL * width:
+        return "different", detail
+    return "round-off", detail
+
+
+def regenerate(domain_ids: list[str], demos_dir: Path | None = None) -> list[Regeneration]:
+    """Regenerate each domain's demos into a temp folder and compare them with what is shipped:
+    the manifest's hash *and* the shipped file itself (a missing, truncated or garbage file is
+    damaged even when regeneration matches the manifest)."""
     demos_dir = Path(demos_dir) if demos_dir is not None else default_demos_dir()
     shipped = read_manifest(demos_dir)
-    problems = []
+    out = []
     with tempfile.TemporaryDirectory() as tmp:
         for d in domain_ids:
             rel = demo_file(d)
             if rel not in shipped["files"]:
-                problems.append(f"{d}: {rel} is not in the shipped manifest")
+                out.append(Regeneration(d, "damaged", f"{rel} is not in the shipped manifest"))
                 continue
             seed = shipped["domains"].get(d, {}).get("seed", DEMO_SEED)
             # Files the generator reads (e.g. an expert checkpoint) come from the shipped folder.
@@ -167,16 +214,25 @@ def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
                 if extra.startswith(f"{d}/") and extra != rel:
                     (Path(tmp) / extra).parent.mkdir(parents=True, exist_ok=True)
                     shutil.copy2(demos_dir / extra, Path(tmp) / extra)
+            fresh_arrays = generate(get_domain(d), seed)
             fresh = Path(tmp) / rel
             fresh.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(fresh, npz_bytes(generate(get_domain(d), seed)))
-            if sha256_file(fresh) != shipped["files"][rel]["sha256"]:
-                problems.append(f"{d}: regenerated {rel} differs from the manifest's checksum")
+            atomic_write_bytes(fresh, npz_bytes(fresh_arrays))
             try:
                 verify_file(demos_dir, rel, d)
             except DemoFileError as exc:
-                problems.append(f"{d}: {exc}")
+                out.append(Regeneration(d, "damaged", str(exc)))
                 continue
-            if (demos_dir / rel).read_bytes() != fresh.read_bytes():
-                problems.append(f"{d}: regenerated {rel} differs from the shipped file")
-    return problems
+            if sha256_file(fresh) == shipped["files"][rel]["sha256"] and \
+                    (demos_dir / rel).read_bytes() == fresh.read_bytes():
+                out.append(Regeneration(d, "identical", "every byte"))
+                continue
+            out.append(Regeneration(d, *compare(d, load_npz(demos_dir / rel), load_npz(fresh))))
+    return out
+
+
+def check(domain_ids: list[str], demos_dir: Path | None = None) -> list[str]:
+    """Problems that keep each domain's regenerated demos from being bit-identical to the shipped
+    ones (empty when every file is)."""
+    return [f"{r.domain_id}: {r.verdict}: {r.detail}" for r in regenerate(domain_ids, demos_dir)
+            if r.verdict != "identical"]

@@ -69,6 +69,7 @@ def cpu_kind() -> dict[str, str]:
         pass
     return info
 
+
 def get_budget(spec: DomainSpec, tier: str) -> Budget:
     if tier not in TIERS:
         raise BudgetError(f"unknown budget {tier!r}; valid budgets: {', '.join(TIERS)}")

@@ -195,7 +195,15 @@ def test_list_shows_domains_and_methods(capsys):
 
 def test_generate_demos_check(capsys):
     assert main(["generate-demos", "--domain", "pointmaze", "--check"]) == 0
-    assert "bit-identical" in capsys.readouterr().out
+    assert "ok pointmaze: identical" in capsys.readouterr().out
+    assert main(["generate-demos", "--domain", "pointmaze", "--check", "--strict"]) == 0
+    assert "bit for bit" in capsys.readouterr().out
+
+
+def test_generate_demos_strict_without_check_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["generate-demos", "--domain", "pointmaze", "--strict"])
+    assert exc.value.code == 2 and "--check --strict" in capsys.readouterr().err
 
 
 def test_generate_demos_out(tmp_path):

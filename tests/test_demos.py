@@ -14,6 +14,45 @@ def test_shipped_pointmaze_demos_are_bit_reproducible():
     assert demos.check(["pointmaze"]) == []
 
 
+def _arrays(rng):
+    return {"obs": rng.normal(size=(25, 4, 2)).astype(np.float32), "acts": rng.normal(size=(25, 3, 2)).astype(np.float32),
+            "omega_target": rng.uniform(0.2, 1.0, 25), "omega_measured": rng.uniform(0.2, 1.0, 25),
+            "interval": np.repeat(np.arange(5), 5)}
+
+
+@pytest.mark.parametrize("change,verdict", [
+    ("roundoff", "round-off"),        # last bits of the first actions, later steps and factors
+    ("first_action", "different"),    # an expert that acts differently from the first step
+    ("factor", "different"),          # a demo whose factor moved by more than a quarter interval
+    ("target", "different"),          # another commanded factor: a change of the sampler
+    ("first_obs", "different"),       # another reset
+    ("dtype", "different"),
+    ("missing_key", "different"),
+])
+def test_compare_tells_round_off_from_a_different_demo_set(change, verdict):
+    shipped = _arrays(np.random.default_rng(0))
+    fresh = {k: v.copy() for k, v in shipped.items()}
+    width = np.diff(get_domain("pointmaze").factor_range)[0] / 5
+    if change == "roundoff":
+        fresh["acts"] = np.nextafter(fresh["acts"], np.float32(np.inf))
+        fresh["obs"][:, 1:] += 1e-3
+        fresh["omega_measured"] += 0.2 * width
+    elif change == "first_action":
+        fresh["acts"][3, 0, 1] += 1e-3
+    elif change == "factor":
+        fresh["omega_measured"][7] += 0.3 * width
+    elif change == "target":
+        fresh["omega_target"][0] = np.nextafter(fresh["omega_target"][0], 2.0)
+    elif change == "first_obs":
+        fresh["obs"][0, 0, 0] += 1e-3
+    elif change == "dtype":
+        fresh["obs"] = fresh["obs"].astype(np.float64)
+    else:
+        del fresh["omega_measured"]
+    got, detail = demos.compare("pointmaze", shipped, fresh)
+    assert got == verdict, detail
+
+
 def test_generation_is_deterministic(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     demos.write("pointmaze", a)

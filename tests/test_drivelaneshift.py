@@ -229,8 +229,9 @@ def test_factor_range_midpoints_match_paper():
     np.testing.assert_allclose(mid, [10.92, 18.28, 25.62, 32.91, 40.27], atol=0.035)
 
 
-def test_shipped_demos_bit_reproducible():
-    assert demos.check(["drivelaneshift"]) == []
+def test_shipped_demos_regenerate_as_shipped():
+    [r] = demos.regenerate(["drivelaneshift"])  # bit for bit on the CPUs tried so far
+    assert r.verdict in ("identical", "round-off"), r.detail
     ds = demos.load("drivelaneshift")
     assert ds.obs.shape == (25, SPEC.horizon + 1, SPEC.obs_dim)
     np.testing.assert_allclose(ds.omega_measured, ds.omega_target, atol=1e-3)

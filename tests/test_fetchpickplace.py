@@ -318,8 +318,10 @@ def _shipped() -> bool:
 
 
 @pytest.mark.skipif(not _shipped(), reason="demos not generated yet")
-def test_shipped_demos_are_bit_reproducible():
-    assert demos.check(["fetchpickplace"]) == []
+def test_shipped_demos_regenerate_as_shipped():
+    # bit for bit on the CPUs tried so far; anywhere, at most another CPU's round-off
+    [r] = demos.regenerate(["fetchpickplace"])
+    assert r.verdict in ("identical", "round-off"), r.detail
 
 
 @pytest.mark.skipif(not _shipped(), reason="demos not generated yet")

@@ -289,36 +289,15 @@ def test_training_env_reward_and_time_limit():
 # -- the shipped expert and demos ----------------------------------------------------------------
 
 
-def _regenerated_where_the_expert_rounds_differently():
-    """(shipped, regenerated) arrays when this CPU computes the expert's very first actions from
-    the same first observations differently from the machine that made the shipped demos (the
-    SAC actor's matrix kernels round differently across instruction sets, e.g. AVX-512 Intel vs
-    AVX2 AMD), else None."""
-    import io
-
-    from gsd_bench.domains import get_domain
-
-    shipped = np.load(demos.default_demos_dir() / demos.demo_file("halfcheetah"))
-    seed = demos.read_manifest(demos.default_demos_dir())["domains"]["halfcheetah"].get("seed", demos.DEMO_SEED)
-    fresh = np.load(io.BytesIO(demos.npz_bytes(demos.generate(get_domain("halfcheetah"), seed))))
-    if np.array_equal(fresh["obs"][:, 0], shipped["obs"][:, 0]) and not np.array_equal(fresh["acts"][:, 0],
-                                                                                       shipped["acts"][:, 0]):
-        return shipped, fresh
-    return None
-
-
 def test_shipped_demos_regenerate_bit_identically():
+    """Every byte on the CPU kind the demos were made on. The SAC actor's matrix kernels round
+    differently on other instruction sets (AVX-512 Intel vs AMD EPYC, AVX2 or AVX-512): its first
+    actions from the same first observations differ in the last bits, and 1000 chaotic steps
+    amplify that; `demos.compare` then bounds the difference (same targets, intervals and first
+    observations, first actions within 1e-4, measured velocities within a quarter interval)."""
     assert _shipped(demos.demo_file("halfcheetah")) and _shipped(EXPERT_FILE)
-    other_cpu = _regenerated_where_the_expert_rounds_differently()
-    if other_cpu is None:  # the CPU kind the demos were made on: every byte
-        assert demos.check(["halfcheetah"]) == []
-    else:  # another CPU kind: round-off at the first step, then the same demo set up to chaos
-        shipped, fresh = other_cpu
-        assert np.abs(fresh["acts"][:, 0] - shipped["acts"][:, 0]).max() < 1e-4
-        assert np.array_equal(fresh["omega_target"], shipped["omega_target"])
-        assert np.array_equal(fresh["interval"], shipped["interval"])
-        assert np.abs(fresh["omega_measured"] - fresh["omega_target"]).max() < 0.3
-        assert np.abs(fresh["omega_measured"] - shipped["omega_measured"]).max() < 0.3
+    [r] = demos.regenerate(["halfcheetah"])
+    assert r.verdict in ("identical", "round-off"), r.detail
     ds = demos.load("halfcheetah")
     assert ds.obs.shape == (25, HORIZON + 1, 17) and ds.acts.shape == (25, HORIZON, 6)
     # ω of a demo is the measured velocity; one episode each lands near the desired value.

@@ -245,6 +245,15 @@ def test_the_expert_is_deterministic_given_the_seed():
     assert not np.array_equal(a.acts, c.acts)  # another launch, another stroke
 
 
+def test_shipped_demos_regenerate_as_shipped():
+    # Bullet and NumPy round differently on some CPU kinds (here: ≈ 2e-8 m of apex height on an
+    # AVX-512 AMD EPYC); anywhere, no more than that kind of difference.
+    from gsd_bench import demos
+
+    [r] = demos.regenerate(["tabletennis"])
+    assert r.verdict in ("identical", "round-off"), r.detail
+
+
 def test_bad_actions_are_refused():
     env = TableTennisEnv(2, 0)
     env.reset(seed=0)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gsd_bench.records import load_records
-from gsd_bench.sweep.stale import drop_stale
+from gsd_bench.staleness import drop_stale
 
 METHODS = ("gsd", "bc", "bc-vae", "ibc", "bet", "diffusion")
 

@@ -81,12 +81,14 @@ def _imports(path: Path) -> set[str]:
 
 
 KNOWN_CROSSINGS = {
-    "plots/cli.py": {"gsd_bench.sweep.stale"},
+    "leaderboard/render.py": {"gsd_bench.tune"},
+    "selections.py": {"gsd_bench.tune"},
 }
-"""Imports that cross a layer, found once submodules counted (session 7), left for later: the
-plots' command line leaves stale records out through ``sweep.stale.drop_stale``, whose rule (a
-record's config against its method's current preset) sits with the sweep's skip logic; it belongs
-below records and plots. Remove an entry when its cause is gone."""
+"""Imports that cross a layer, left for later (session 9): the selection file's format and rules
+(``SELECTION_FILE``, ``load_selection``, ``score_points``, ``RULE_DOCS``) live in ``tune``, beside
+the command that writes them, and the leaderboard reads them from there; they belong in a module
+below both. Remove an entry when its cause is gone. (The plots' stale-record filter, the entry
+before these, moved to ``gsd_bench.staleness`` in session 9.)"""
 
 
 def test_records_flow_one_way_into_tables_and_figures():
@@ -97,10 +99,17 @@ def test_records_flow_one_way_into_tables_and_figures():
     for name in ("records", "display", "statistics"):
         assert not _crossing(_imports(CORE / f"{name}.py"), above), name
     for path in sorted((CORE / "plots").glob("*.py")):
-        known = KNOWN_CROSSINGS.get(f"plots/{path.name}", set())
-        assert _crossing(_imports(path), above - {"gsd_bench.plots"}) <= known, path.name
+        assert not _crossing(_imports(path), above - {"gsd_bench.plots"}), path.name
     for name in ("orderings", "selections"):
         assert not _crossing(_imports(CORE / f"{name}.py"), {"gsd_bench.leaderboard"}), name
+    # the staleness rule and the command lines sit below all of them: tables, figures and sweeps
+    # each ask them, none asks another
+    for name in ("staleness", "commandlines"):
+        assert not _crossing(_imports(CORE / f"{name}.py"), above), name
+    for path in sorted((CORE / "leaderboard").glob("*.py")):
+        known = KNOWN_CROSSINGS.get(f"leaderboard/{path.name}", set())
+        assert _crossing(_imports(path), {"gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.cli"}) <= known, path.name
+    assert _crossing(_imports(CORE / "selections.py"), above) <= KNOWN_CROSSINGS["selections.py"]
 
 
 def _crossing(imported: set[str], banned: set[str]) -> set[str]:

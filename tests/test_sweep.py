@@ -421,7 +421,7 @@ def test_a_record_of_an_older_domain_version_is_stale(tmp_path, monkeypatch):
     assert not sw.is_finished(job, tmp_path)
     # and a table leaves it out, saying why
     from gsd_bench.records import read_records
-    from gsd_bench.sweep.stale import drop_stale
+    from gsd_bench.staleness import drop_stale
 
     warnings: list[str] = []
     assert drop_stale(read_records(tmp_path), warn=warnings.append) == []

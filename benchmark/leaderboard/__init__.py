@@ -36,7 +36,7 @@ from gsd_bench.leaderboard.render import GENERATED, fmt_cell, markdown_table, re
 from gsd_bench.leaderboard.tables import (COLLAPSED, TIER_ORDER, Column, Row, Table, build_tables, declared_metrics,
                                           diagnostic_columns, load_records, main_columns, recovery_columns)
 from gsd_bench.leaderboard.write import write_leaderboards
-from gsd_bench.sweep.stale import drop_stale  # re-exported: tables and figures share it
+from gsd_bench.staleness import drop_stale  # re-exported: tables and figures share it
 
 __all__ = [
     "COLLAPSED", "GENERATED", "TIER_ORDER", "Column", "Row", "Table", "add_parser", "build_tables",

@@ -13,7 +13,7 @@ from gsd_bench.leaderboard.tables import Row, Table
 def sweep_command(table: Table, rows: list[Row], *, out: str | None = None) -> str:
     """The ``gsd-bench sweep`` that makes ``rows`` of ``table`` (rows sharing seeds): their methods
     in order, every row's overrides as ``--set method:key=value``, and ``--out`` when given."""
-    from gsd_bench.sweep.grid import sweep_command as command
+    from gsd_bench.commandlines import sweep_command as command
 
     return command([r.method for r in rows], table.domain, table.split, rows[0].seeds, table.budget,
                    [(r.method, k, v) for r in rows for k, v in sorted(r.overrides.items())], out)
@@ -44,7 +44,7 @@ def records_root(table: Table, records_dir: str) -> str:
 def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: str) -> list[str]:
     """One ``gsd-bench sweep`` per group of rows sharing seeds and overrides into ``sweep_out``
     (the folder the records are in, ``records_root``), then the leaderboard over ``records_dir``."""
-    from gsd_bench.sweep import format_seeds
+    from gsd_bench.commandlines import format_seeds
 
     groups: dict[tuple[str, str], list[Row]] = defaultdict(list)
     tuned: dict[tuple[str, str], list[str]] = defaultdict(list)

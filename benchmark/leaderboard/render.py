@@ -93,7 +93,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
                     grid_records: list[RunRecord] | None = None) -> str:
     from gsd_bench import orderings
     from gsd_bench import selections as selections_mod
-    from gsd_bench.sweep import format_seeds
+    from gsd_bench.commandlines import format_seeds
 
     first = tables[0].records[0]
     desired = ", ".join(f"{v:g}" for v in first.desired.get("test", []))
@@ -174,7 +174,7 @@ def render_csv(tables: list[Table]) -> str:
     """One row per (budget, method, overrides); every metric's mean, s.e. and the paper's cell."""
     from gsd_bench import orderings
     from gsd_bench.statistics import bootstrap_ci
-    from gsd_bench.sweep import format_seeds
+    from gsd_bench.commandlines import format_seeds
 
     columns: list[Column] = []
     for t in tables:

@@ -9,7 +9,7 @@ from pathlib import Path
 from gsd_bench.leaderboard.render import render_csv, render_index, render_markdown
 from gsd_bench.leaderboard.tables import Table, build_tables, load_records
 from gsd_bench.records import load_paper
-from gsd_bench.sweep.stale import drop_stale
+from gsd_bench.staleness import drop_stale
 
 
 def write_leaderboards(results: Path, out: Path, *, paper_csv: Path | None = None, figures: bool = True,

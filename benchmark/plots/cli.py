@@ -106,7 +106,7 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
 
 
 def cmd_offline(args: argparse.Namespace) -> int:
-    from gsd_bench.sweep.stale import drop_stale
+    from gsd_bench.staleness import drop_stale
 
     # each method's current preset row: tuning-grid points, --set variants and records made with an
     # older preset would crowd the panels (the leaderboard leaves the stale ones out the same way)

@@ -42,15 +42,16 @@ Heavy imports (torch, ray, the runner) happen inside functions so ``gsd-bench --
 
 from __future__ import annotations
 
+from gsd_bench.commandlines import format_seeds
+from gsd_bench.staleness import StaleCheck, Staleness, _planned_config, check_stale, is_stale
 from gsd_bench.sweep.attempt import Attempt, Status
 from gsd_bench.sweep.backends import POLL_S, LocalBackend, Pending, RayBackend, make_backend
 from gsd_bench.sweep.cli import add_parser, cmd_sweep
 from gsd_bench.sweep.driver import JobOutcome, SweepSummary, print_summary, sweep
 from gsd_bench.sweep.grid import (MAX_SWEEP_SEEDS, SweepError, check_jobs, evaluate_command, expand_grid,
-                                  format_seeds, job_label, parse_overrides, parse_seeds, split_list)
+                                  job_label, parse_overrides, parse_seeds, split_list)
 from gsd_bench.sweep.jobs import (failed_path, is_finished, job_lock, lock_path, record_failure, running_path,
                                   should_resume)
-from gsd_bench.sweep.stale import StaleCheck, Staleness, _planned_config, check_stale, is_stale
 from gsd_bench.sweep.worker import execute, worker_main
 
 DONE, SKIPPED, FAILED, BUSY = Status.DONE, Status.SKIPPED, Status.FAILED, Status.BUSY

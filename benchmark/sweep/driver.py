@@ -15,7 +15,7 @@ from gsd_bench.sweep.backends import Pending, make_backend
 from gsd_bench.sweep.grid import SweepError, job_label
 from gsd_bench.sweep.jobs import (failed_path, is_finished, read_json, record_failure, running_path,
                                   should_resume, show)
-from gsd_bench.sweep.stale import check_stale, is_stale
+from gsd_bench.staleness import check_stale, is_stale
 
 if TYPE_CHECKING:
     from gsd_bench.runner import JobSpec

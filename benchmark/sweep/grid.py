@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from gsd_bench.runner import JobSpec
 
+
 def number_arg(kind: type, low: float, *, inclusive: bool = True, high: float = float("inf")):
     """An argparse ``type`` for a finite number in a range (``--workers``, ``--retries``, ``--timeout``...)."""
     import math
@@ -71,19 +72,6 @@ def parse_seeds(text: str) -> list[int]:
     if not seeds:
         raise argparse.ArgumentTypeError(f"--seeds selects no seed: {text!r}")
     return sorted(seeds)
-
-
-def format_seeds(seeds: list[int]) -> str:
-    """Inverse of :func:`parse_seeds`: [0, 1, 2, 4] → ``"0-2,4"``."""
-    seeds = sorted(set(seeds))
-    parts, i = [], 0
-    while i < len(seeds):
-        j = i
-        while j + 1 < len(seeds) and seeds[j + 1] == seeds[j] + 1:
-            j += 1
-        parts.append(str(seeds[i]) if i == j else f"{seeds[i]}-{seeds[j]}")
-        i = j + 1
-    return ",".join(parts)
 
 
 def split_list(text: str | None) -> list[str]:
@@ -149,16 +137,6 @@ def evaluate_command(job: JobSpec) -> list[str]:
     for k, v in sorted(job.overrides.items()):
         cmd += ["--set", f"{k}={v}"]
     return cmd
-
-
-def sweep_command(methods: list[str], domain: str, split: str, seeds: list[int], budget: str,
-                  sets: list[tuple[str, str, str]] = (), out: str | None = None) -> str:
-    """The one ``gsd-bench sweep`` command line that makes records (tables print it to reproduce
-    themselves, stale-record warnings to refresh one): ``sets`` are (method, key, value) as
-    ``--set method:key=value``; ``--out`` when given."""
-    cmd = (f"gsd-bench sweep --methods {','.join(dict.fromkeys(methods))} --domains {domain} --splits {split} "
-           f"--seeds {format_seeds(seeds)} --budget {budget}" + "".join(f" --set {m}:{k}={v}" for m, k, v in sets))
-    return cmd if out is None else f"{cmd} --out {out}"
 
 
 def job_label(job: JobSpec) -> str:

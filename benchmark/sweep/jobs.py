@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gsd_bench.sweep.grid import evaluate_command
-from gsd_bench.sweep.stale import is_stale
+from gsd_bench.staleness import is_stale
 
 if TYPE_CHECKING:
     from gsd_bench.runner import JobSpec

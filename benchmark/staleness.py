@@ -149,11 +149,11 @@ def _canonical(config: Any) -> str:
 
 def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> list:
     """Leave out records whose stored config differs from the one their method would use now
-    (``gsd_bench.sweep.check_stale``, e.g. made before a preset changed): a table describes today's
+    (``check_stale``, e.g. made before a preset changed): a table describes today's
     presets. Each one left out is reported through ``warn`` with the command that refreshes it;
     a record that cannot be checked (its method does not load, say) is kept and reported why."""
     from gsd_bench.runner import JobSpec
-    from gsd_bench.sweep.grid import sweep_command
+    from gsd_bench.commandlines import sweep_command
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     kept = []

@@ -34,7 +34,7 @@ def apply_selections(records: list[RunRecord], results: Path,
     """Records under a ``gsd-bench tune`` folder (one with ``selection.json``) enter the tables only
     as the points their rules selected, one copy per rule (its ``selection`` set to the rule); all
     of them are the grid. Returns (records for the tables, the selection entries, the grid's records)."""
-    from gsd_bench.tune import SELECTION_FILE, TuneError, load_selection
+    from gsd_bench.tuning_rules import SELECTION_FILE, TuneError, load_selection
 
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     roots, entries, grid = [], [], []
@@ -66,7 +66,7 @@ def tuning_table(entries: list[dict], grid: list[RunRecord], domain: str, split:
                  budget: str) -> str | None:
     """The whole tuning grid of one table, from its records: every point's mean errors, return
     and diagnostics over seeds, and which rule selected it."""
-    from gsd_bench.tune import score_points
+    from gsd_bench.tuning_rules import score_points
 
     mine = [e for e in entries if (e["domain"], e["split"], e["budget"]) == (domain, split, budget)]
     if not mine:

@@ -80,17 +80,6 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-KNOWN_CROSSINGS = {
-    "leaderboard/render.py": {"gsd_bench.tune"},
-    "selections.py": {"gsd_bench.tune"},
-}
-"""Imports that cross a layer, left for later (session 9): the selection file's format and rules
-(``SELECTION_FILE``, ``load_selection``, ``score_points``, ``RULE_DOCS``) live in ``tune``, beside
-the command that writes them, and the leaderboard reads them from there; they belong in a module
-below both. Remove an entry when its cause is gone. (The plots' stale-record filter, the entry
-before these, moved to ``gsd_bench.staleness`` in session 9.)"""
-
-
 def test_records_flow_one_way_into_tables_and_figures():
     # records, display and statistics are read by the leaderboard and the plots, never the reverse;
     # the leaderboard draws its figures through plots, and plots knows nothing of tables
@@ -104,12 +93,11 @@ def test_records_flow_one_way_into_tables_and_figures():
         assert not _crossing(_imports(CORE / f"{name}.py"), {"gsd_bench.leaderboard"}), name
     # the staleness rule and the command lines sit below all of them: tables, figures and sweeps
     # each ask them, none asks another
-    for name in ("staleness", "commandlines"):
+    for name in ("staleness", "commandlines", "tuning_rules"):
         assert not _crossing(_imports(CORE / f"{name}.py"), above), name
     for path in sorted((CORE / "leaderboard").glob("*.py")):
-        known = KNOWN_CROSSINGS.get(f"leaderboard/{path.name}", set())
-        assert _crossing(_imports(path), {"gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.cli"}) <= known, path.name
-    assert _crossing(_imports(CORE / "selections.py"), above) <= KNOWN_CROSSINGS["selections.py"]
+        assert not _crossing(_imports(path), {"gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.cli"}), path.name
+    assert not _crossing(_imports(CORE / "selections.py"), above)
 
 
 def _crossing(imported: set[str], banned: set[str]) -> set[str]:

@@ -157,7 +157,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
                           matrix, ""]
         grid = selections_mod.tuning_table(selections or [], grid_records or [], domain, split, table.budget)
         if grid is not None:
-            from gsd_bench.tune import RULE_DOCS
+            from gsd_bench.tuning_rules import RULE_DOCS
 
             parts += ["### Tuning grid", "",
                       "Rows marked `[rule-selected]` above are the points `gsd-bench tune` selected from this grid. "

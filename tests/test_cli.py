@@ -1,9 +1,7 @@
 """The command line as a user drives it: evaluate, records, bad input."""
 
 import json
-import os
 import shutil
-import stat
 import sys
 import textwrap
 

@@ -309,7 +309,7 @@ def test_record_made_with_another_preset_is_stale_and_re_run(tmp_path, capsys):
 def test_an_option_added_after_a_record_reads_at_its_legacy_value():
     # given a GSD record made before constraint_form existed (its config lacks the key)
     from gsd_bench.methods.gsd import GSD
-    from gsd_bench.sweep import _planned_config
+    from gsd_bench.staleness import _planned_config
 
     job = JobSpec(method="gsd", seed=0, budget="smoke")
     planned = json.loads(_planned_config("gsd", "pointmaze", "extrapolation", ())[0])

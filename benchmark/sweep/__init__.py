@@ -43,7 +43,7 @@ Heavy imports (torch, ray, the runner) happen inside functions so ``gsd-bench --
 from __future__ import annotations
 
 from gsd_bench.commandlines import format_seeds
-from gsd_bench.staleness import StaleCheck, Staleness, _planned_config, check_stale, is_stale
+from gsd_bench.staleness import StaleCheck, Staleness, check_stale, is_stale
 from gsd_bench.sweep.attempt import Attempt, Status
 from gsd_bench.sweep.backends import POLL_S, LocalBackend, Pending, RayBackend, make_backend
 from gsd_bench.sweep.cli import add_parser, cmd_sweep

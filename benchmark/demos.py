@@ -169,20 +169,27 @@ class Regeneration:
     domain_id: str
     verdict: str
     detail: str
+    first_action_diff: float | None = None
+    """Largest difference of the expert's first actions (None when not compared)."""
+    factor_shift: float | None = None
+    """Largest difference of a demo's measured factor (None when not compared)."""
 
 
-def compare(domain_id: str, shipped: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> tuple[str, str]:
-    """(verdict, detail) for two generations of one domain's demos, ``identical`` aside."""
+def compare(domain_id: str, shipped: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> Regeneration:
+    """The verdict on two generations of one domain's demos that are not byte-identical."""
+    def different(why: str) -> Regeneration:
+        return Regeneration(domain_id, "different", why)
+
     if sorted(shipped) != sorted(fresh):
-        return "different", f"keys {sorted(fresh)} against the shipped {sorted(shipped)}"
+        return different(f"keys {sorted(fresh)} against the shipped {sorted(shipped)}")
     for k in shipped:
         if shipped[k].shape != fresh[k].shape or shipped[k].dtype != fresh[k].dtype:
-            return "different", f"{k} is {fresh[k].dtype}{fresh[k].shape}, shipped {shipped[k].dtype}{shipped[k].shape}"
+            return different(f"{k} is {fresh[k].dtype}{fresh[k].shape}, shipped {shipped[k].dtype}{shipped[k].shape}")
     for k in ("omega_target", "interval"):
         if not np.array_equal(shipped[k], fresh[k]):
-            return "different", f"{k} differs (these come from the seeded sampler, not from arithmetic)"
+            return different(f"{k} differs (these come from the seeded sampler, not from arithmetic)")
     if not np.allclose(shipped["obs"][:, 0], fresh["obs"][:, 0], rtol=0.0, atol=1e-6):
-        return "different", "the first observations differ (resets are seeded)"
+        return different("the first observations differ (resets are seeded)")
     first = float(np.abs(shipped["acts"][:, 0] - fresh["acts"][:, 0]).max())
     lo, hi = get_domain(domain_id).factor_range
     width = (hi - lo) / 5
@@ -190,9 +197,8 @@ def compare(domain_id: str, shipped: dict[str, np.ndarray], fresh: dict[str, np.
     detail = (f"first actions differ by at most {first:.2g} (bound {FIRST_ACTION_ATOL:g}); measured factors by "
               f"at most {shift:.3g} (bound {FACTOR_SHIFT_OF_INTERVAL:g} x interval width = "
               f"{FACTOR_SHIFT_OF_INTERVAL * width:.3g})")
-    if first > FIRST_ACTION_ATOL or shift > FACTOR_SHIFT_OF_INTERVAL * width:
-        return "different", detail
-    return "round-off", detail
+    within = first <= FIRST_ACTION_ATOL and shift <= FACTOR_SHIFT_OF_INTERVAL * width
+    return Regeneration(domain_id, "round-off" if within else "different", detail, first, shift)
 
 
 def regenerate(domain_ids: list[str], demos_dir: Path | None = None) -> list[Regeneration]:
@@ -227,7 +233,7 @@ def regenerate(domain_ids: list[str], demos_dir: Path | None = None) -> list[Reg
                     (demos_dir / rel).read_bytes() == fresh.read_bytes():
                 out.append(Regeneration(d, "identical", "every byte"))
                 continue
-            out.append(Regeneration(d, *compare(d, load_npz(demos_dir / rel), load_npz(fresh))))
+            out.append(compare(d, load_npz(demos_dir / rel), load_npz(fresh)))
     return out
 
 

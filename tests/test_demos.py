@@ -49,8 +49,8 @@ def test_compare_tells_round_off_from_a_different_demo_set(change, verdict):
         fresh["obs"] = fresh["obs"].astype(np.float64)
     else:
         del fresh["omega_measured"]
-    got, detail = demos.compare("pointmaze", shipped, fresh)
-    assert got == verdict, detail
+    r = demos.compare("pointmaze", shipped, fresh)
+    assert r.verdict == verdict, r.detail
 
 
 def test_generation_is_deterministic(tmp_path):

@@ -289,15 +289,18 @@ def test_training_env_reward_and_time_limit():
 # -- the shipped expert and demos ----------------------------------------------------------------
 
 
-def test_shipped_demos_regenerate_bit_identically():
-    """Every byte on the CPU kind the demos were made on. The SAC actor's matrix kernels round
-    differently on other instruction sets (AVX-512 Intel vs AMD EPYC, AVX2 or AVX-512): its first
-    actions from the same first observations differ in the last bits, and 1000 chaotic steps
-    amplify that; `demos.compare` then bounds the difference (same targets, intervals and first
-    observations, first actions within 1e-4, measured velocities within a quarter interval)."""
+def test_shipped_demos_regenerate_as_shipped():
+    """Every byte where this CPU computes the SAC expert's first actions as the shipped file has
+    them. Elsewhere (its matrix kernels round differently on other instruction sets: AVX-512
+    Intel, where the demos were made, vs AMD EPYC with AVX2 or AVX-512) the first actions differ
+    in the last bits and 1000 chaotic steps amplify that: `demos.compare` bounds the difference
+    (same targets, intervals and first observations, first actions within 1e-4, measured
+    velocities within a quarter interval)."""
     assert _shipped(demos.demo_file("halfcheetah")) and _shipped(EXPERT_FILE)
     [r] = demos.regenerate(["halfcheetah"])
     assert r.verdict in ("identical", "round-off"), r.detail
+    if r.verdict == "round-off":  # the round-off starts in the expert's first actions, nowhere else
+        assert r.first_action_diff > 0, r.detail
     ds = demos.load("halfcheetah")
     assert ds.obs.shape == (25, HORIZON + 1, 17) and ds.acts.shape == (25, HORIZON, 6)
     # ω of a demo is the measured velocity; one episode each lands near the desired value.

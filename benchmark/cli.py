@@ -104,11 +104,15 @@ def cmd_generate_demos(args: argparse.Namespace) -> int:
             failed |= not ok
             print(f"{'ok' if ok else 'MISMATCH'} {r.domain_id}: {r.verdict}: {r.detail}",
                   file=sys.stdout if ok else sys.stderr)
+        if failed and args.strict:
+            print("demos are not bit-identical to what is shipped (--strict); on another kind of CPU "
+                  "round-off is expected (docs/reproducibility.md) — do not regenerate the shipped demos "
+                  "to make this pass", file=sys.stderr)
+            return 1
         if failed:
-            print("demos differ from what is shipped beyond "
-                  + ("nothing (--strict)" if args.strict else "another CPU's round-off")
-                  + "; regenerate with `gsd-bench generate-demos`, or restore the shipped files with "
-                  f"`git checkout -- {out}`", file=sys.stderr)
+            print("demos differ from what is shipped beyond another CPU's round-off: restore the shipped "
+                  f"files with `git checkout -- {out}`, or, if the generator changed on purpose, "
+                  "regenerate them with `gsd-bench generate-demos`", file=sys.stderr)
             return 1
         cpu = cpu_kind()
         print(f"ok: {', '.join(targets)} demos regenerate {'bit for bit' if args.strict else 'as shipped'} "

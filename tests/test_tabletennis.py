@@ -299,7 +299,7 @@ def test_the_preset_builds_every_online_method(split):
         preset, values = configs.preset_values(cls.Config, cls.method_id, "tabletennis", split)
         cfg = cls.Config(**values)
         assert preset == f"tabletennis/{split}"
-        assert cfg.hidden == (32, 32) and cfg.obs_norm and cfg.init_log_std == -3.5
+        assert cfg.hidden == (100, 100) and cfg.obs_norm and cfg.init_log_std == -5.0 and cfg.policy_lr == 1e-4
         assert cfg.update_interval // SPEC.horizon == 50
         fields |= {f.name for f in dataclasses.fields(cls.Config)}
     assert configs.domain_level_keys("tabletennis") <= fields

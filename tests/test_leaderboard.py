@@ -234,6 +234,22 @@ def test_diagnostics_collapse_counts_intervals_and_improvement_matrix(tmp_path):
     assert "test_average_k10_ci95_low" in csv_text.splitlines()[0] and "collapsed" in csv_text.splitlines()[0]
 
 
+def test_an_extra_metric_and_a_diagnostic_of_one_name_keep_their_own_values(tmp_path):
+    # TableTennis's App. E.2 knn_entropy (extra_metrics) and the pool's factor-spread knn_entropy
+    # (diagnostics) are different numbers; each table shows its own
+    out = tmp_path / "records"
+    for seed in range(2):
+        r = make_record("gsd", seed, 0.1)
+        r["extra_metrics"] = {"knn_entropy": -1.25, "success_rate": 0.5}
+        r["factor_spread"] = {"std": 1.0, "range_90_fraction": 0.7, "knn_entropy": -7.5, "collapsed": False}
+        write(out, r)
+    lb.write_leaderboards(out, tmp_path / "lb", figures=False)
+    md = (tmp_path / "lb" / "halfcheetah-interpolation.md").read_text()
+    main, diagnostics = md.split("### Diagnostics")[:2]
+    assert "-1.25" in main and "-7.5" not in main
+    assert "-7.50" in diagnostics or "-7.5" in diagnostics
+
+
 @pytest.mark.parametrize("damage", [
     {"recovery_error": None}, {"recovery_error": {"average": {"10": 0.1}, "worst": {}}},
     {"normalized_return": "high"}, {"normalized_return": None}, {"seed": "0"}, {"seed": -1},

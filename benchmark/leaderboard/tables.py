@@ -112,7 +112,8 @@ def diagnostic_columns() -> list[Column]:
         Column("constraint_violation", "violated pairs", diag("constraint_violation"), kind="plain"),
         Column("factor_std", "ω̂ std", spread("std"), kind="plain"),
         Column("range_90_fraction", "ω̂ 5–95 % / Ω width", spread("range_90_fraction"), kind="plain"),
-        Column("knn_entropy", "k-NN entropy", spread("knn_entropy"), kind="plain"),
+        # its own id: the App. E.2 `knn_entropy` of a domain's extra metrics is a main-table column
+        Column("spread_knn_entropy", "ω̂ k-NN entropy", spread("knn_entropy"), kind="plain"),
         COLLAPSED,
     ]
 

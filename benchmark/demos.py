@@ -214,6 +214,11 @@ def regenerate(domain_ids: list[str], demos_dir: Path | None = None) -> list[Reg
             if rel not in shipped["files"]:
                 out.append(Regeneration(d, "damaged", f"{rel} is not in the shipped manifest"))
                 continue
+            try:  # a damaged shipped file is the verdict; no need to regenerate
+                verify_file(demos_dir, rel, d)
+            except DemoFileError as exc:
+                out.append(Regeneration(d, "damaged", str(exc)))
+                continue
             seed = shipped["domains"].get(d, {}).get("seed", DEMO_SEED)
             # Files the generator reads (e.g. an expert checkpoint) come from the shipped folder.
             for extra in shipped["files"]:
@@ -224,16 +229,11 @@ def regenerate(domain_ids: list[str], demos_dir: Path | None = None) -> list[Reg
             fresh = Path(tmp) / rel
             fresh.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(fresh, npz_bytes(fresh_arrays))
-            try:
-                verify_file(demos_dir, rel, d)
-            except DemoFileError as exc:
-                out.append(Regeneration(d, "damaged", str(exc)))
-                continue
             if sha256_file(fresh) == shipped["files"][rel]["sha256"] and \
                     (demos_dir / rel).read_bytes() == fresh.read_bytes():
                 out.append(Regeneration(d, "identical", "every byte"))
                 continue
-            out.append(compare(d, load_npz(demos_dir / rel), load_npz(fresh)))
+            out.append(compare(d, load_npz(demos_dir / rel), fresh_arrays))
     return out
 
 

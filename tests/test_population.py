@@ -122,7 +122,7 @@ def test_an_ensemble_linear_is_its_members_linear_layers_to_second_order(members
     # whichever way the shape probe decides on this CPU (one baddbmm, or P F.linear calls), and
     # also when it is forced to the per-member path: output, gradients and a gradient penalty's
     # second-order gradients are each member's own nn.Linear's bit for bit
-    from gsd_bench.methods.population import ensemble
+    from gsd_bench.methods.population import ensemble, linear
 
     def grads(layer, x, g):
         x = x.clone().requires_grad_()
@@ -133,7 +133,7 @@ def test_an_ensemble_linear_is_its_members_linear_layers_to_second_order(members
 
     for forced in (None, False):
         if forced is not None:
-            monkeypatch.setattr(ensemble, "_exact_here", lambda x, out: forced)
+            monkeypatch.setattr(linear, "_exact_here", lambda x, out: forced)
         torch.manual_seed(0)
         singles = [nn.Linear(inp, out) for _ in range(members)]
         lin = ensemble.EnsembleLinear(members, inp, out)
@@ -146,21 +146,21 @@ def test_an_ensemble_linear_is_its_members_linear_layers_to_second_order(members
 
 
 def test_the_shape_probe_refuses_a_batched_product_that_is_off_by_one_ulp(monkeypatch):
-    from gsd_bench.methods.population import ensemble
+    from gsd_bench.methods.population import linear
 
-    assert not ensemble.batched_linear_is_exact(3, 0, 4, 4, torch.float32, 1)  # nothing to compare: per member
+    assert not linear.batched_linear_is_exact(3, 0, 4, 4, torch.float32, 1)  # nothing to compare: per member
     real = torch.baddbmm
     fake = type("T", (), {"__getattr__": lambda self, name: getattr(torch, name)})()
     # one member's output one ulp off (and so its gradients): the probe must say "not exact"
     fake.baddbmm = lambda b, x, w: real(b, x, w).index_put((torch.tensor([1]),), real(b, x, w)[1].nextafter(
         torch.tensor(float("inf"))))
-    ensemble.batched_linear_is_exact.cache_clear()
-    monkeypatch.setattr(ensemble, "torch", fake)
+    linear.batched_linear_is_exact.cache_clear()
+    monkeypatch.setattr(linear, "torch", fake)
     try:
-        assert not ensemble.batched_linear_is_exact(3, 16, 8, 8, torch.float32, 1)
+        assert not linear.batched_linear_is_exact(3, 16, 8, 8, torch.float32, 1)
     finally:
         monkeypatch.undo()
-        ensemble.batched_linear_is_exact.cache_clear()
+        linear.batched_linear_is_exact.cache_clear()
 
 
 def test_member_adam_and_clipping_equal_single_optimisers():

@@ -126,14 +126,19 @@ def cmd_generate_demos(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from gsd_bench.report import print_record
-    from gsd_bench.runner import JobSpec, rescore, run
+    from gsd_bench.runner import JobSpec, rescore, rescore_into_record, run
 
-    command = ["gsd-bench", *sys.argv[1:]]
+    command = ["gsd-bench", *args.argv]
     if args.tensorboard and Path(args.tensorboard).exists() and not Path(args.tensorboard).is_dir():
         from gsd_bench.runner import ConfigError
 
         raise ConfigError(f"--tensorboard {args.tensorboard} is a file, not a folder; choose a folder")
-    if args.checkpoint:
+    if args.checkpoint and args.replace_record:
+        record, changed = rescore_into_record(Path(args.checkpoint), command=command)
+        print(f"replaced {', '.join(changed) or 'nothing (the re-score matches)'} in "
+              f"{Path(args.checkpoint).parent / ('seed%d.json' % record['seed'])}; the old values are under "
+              f"'rescored.previous'")
+    elif args.checkpoint:
         record = rescore(Path(args.checkpoint), Path(args.out), command=command, method=args.method)
     else:
         job = JobSpec(method=args.method, domain=args.domain, split=args.split, seed=args.seed,
@@ -199,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="results", help="results folder (default: results)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="method config override (repeatable)")
     s.add_argument("--checkpoint", help="re-score a saved model folder (…/seed<N>.ckpt) without retraining")
+    s.add_argument("--replace-record", action="store_true",
+                   help="with --checkpoint: write the re-score into the training record beside the checkpoint "
+                        "(after a metric changed; the replaced values are kept under 'rescored')")
     s.add_argument("--resume", action="store_true", help="resume an interrupted run from its checkpoint")
     s.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard scalars to DIR")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -228,8 +236,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # what a record says it was made by
     if args.command == "generate-demos" and args.strict and not args.check:
         parser.error("--strict only qualifies --check; run `gsd-bench generate-demos --check --strict`")
+    if args.command == "evaluate" and args.replace_record and not args.checkpoint:
+        parser.error("--replace-record only qualifies --checkpoint: `gsd-bench evaluate --checkpoint …/seed<N>.ckpt "
+                     "--replace-record`")
     if args.command == "evaluate" and not (args.method or args.checkpoint):
         parser.error("evaluate needs --method M (see `gsd-bench list`) or --checkpoint PATH")
     try:

@@ -318,8 +318,64 @@ def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
                             path=rescore_path(model.job, out), rescore_of=str(checkpoint))
 
 
+EVALUATION_KEYS = ("pool_size", "episodes_per_behavior", "recovery_error", "train_recovery_error",
+                   "normalized_return", "extra_metrics", "desired", "factor_summary", "factor_spread")
+"""What a re-score recomputes (the pool and every metric); the rest of a record is its training's."""
+
+
+def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
+                        command: list[str] | None = None) -> tuple[dict[str, Any], list[str]]:
+    """Re-score a saved model and write the new evaluation into its own training record
+    (``gsd-bench evaluate --checkpoint … --replace-record``): after a metric's definition changed,
+    this updates a record without retraining it. Returns the record and the keys that changed.
+
+    The record beside the checkpoint (``seed<N>.json`` of the same folder) must be that job's
+    (same job key), else ``ConfigError`` and nothing is written. Training provenance (config,
+    command, commit, fit time, env steps, population) stays; ``EVALUATION_KEYS`` are replaced, and
+    ``rescored`` records the re-score's commit, command, versions, time and every replaced value
+    as it was (``previous``), so nothing is lost."""
+    from gsd_bench.records import RecordError, RunRecord
+
+    checkpoint = Path(checkpoint)
+    model = load_checkpoint(checkpoint, demos_dir=demos_dir)
+    path = checkpoint.parent / f"seed{model.job.seed}.json"
+    try:
+        old = json.loads(path.read_text())
+        RunRecord.from_json(old, path=path)
+    except FileNotFoundError:
+        raise ConfigError(f"{checkpoint} has no training record beside it ({path}); re-score without "
+                          f"--replace-record to write a separate seed{model.job.seed}.rescore.json") from None
+    except (ValueError, RecordError) as exc:
+        raise ConfigError(f"{path} is not a readable run record ({exc}); re-run its job instead") from exc
+    if old.get("job_key") != model.job.key():
+        raise ConfigError(f"{path} is the record of another job (key {old.get('job_key')}) than the checkpoint "
+                          f"{checkpoint} ({model.job.key()}); nothing was replaced")
+    out = checkpoint.parent
+    for _ in model.job.run_dir(Path(".")).parts:  # the results folder the record tree hangs from
+        out = out.parent
+    if model.job.run_dir(out).resolve() != checkpoint.parent.resolve():
+        raise ConfigError(f"{checkpoint} is not in its job's place in a results folder "
+                          f"(…/{model.job.run_dir(Path('.'))}/); re-score without --replace-record")
+    budget = get_budget(model.spec, model.job.budget)
+    fresh = _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command,
+                             rescore_of=str(checkpoint), write=False)
+    changed = [k for k in EVALUATION_KEYS if fresh.get(k) != old.get(k)]
+    record = {**old, **{k: fresh[k] for k in EVALUATION_KEYS if k in fresh}}
+    record["rescored"] = {
+        "git_commit": fresh["git_commit"], "command": fresh["command"], "versions": fresh["versions"],
+        "host": fresh["host"], "finished_at": fresh["finished_at"], "eval_time_s": fresh["eval_time_s"],
+        "previous": {k: old.get(k) for k in changed},
+        "history": [*old.get("rescored", {}).get("history", []),
+                    *([{k: v for k, v in old["rescored"].items() if k != "history"}] if "rescored" in old else [])],
+    }
+    RunRecord.from_json(record, path=path)  # a valid record, or nothing is written
+    write_record(path, record)
+    return record, changed
+
+
 def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
-                     rescore_of: str | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                     rescore_of: str | None = None, extra: dict[str, Any] | None = None,
+                     write: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
     if not (callable(getattr(behaviors, "act", None)) and callable(getattr(behaviors, "reset", None))):
@@ -361,7 +417,8 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         if key in record:
             raise ValueError(f"extra record key {key!r} would replace a standard one")
         record[key] = value
-    write_record(path or job.record_path(out), record)
+    if write:
+        write_record(path or job.record_path(out), record)
     return record
 
 

@@ -47,6 +47,46 @@ def test_evaluate_bc_writes_a_complete_record(tmp_path, capsys):
     assert "conflicts with the checkpoint" in capsys.readouterr().err
 
 
+def test_replace_record_rescores_into_the_training_record_and_keeps_the_old_values(tmp_path, capsys, monkeypatch):
+    assert main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]) == 0
+    path = tmp_path / "pointmaze/extrapolation/bc/seed0.json"
+    ckpt = tmp_path / "pointmaze/extrapolation/bc/seed0.ckpt"
+    rec = json.loads(path.read_text())
+    # given a metric whose definition changed since the record was made (here: one extra key)
+    from gsd_bench import runner
+
+    real = runner.evaluate_pool
+
+    def changed_metric(*a, **kw):
+        result = real(*a, **kw)
+        result.metrics["extra_metrics"] = {**result.metrics["extra_metrics"], "new_metric": 1.0}
+        return result
+
+    monkeypatch.setattr(runner, "evaluate_pool", changed_metric)
+    # when the checkpoint is re-scored into its record
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--replace-record"]) == 0
+    assert "replaced extra_metrics in" in capsys.readouterr().out
+    new = json.loads(path.read_text())
+    # then only the evaluation changed, training provenance stays, and the old value is kept
+    assert new["extra_metrics"] == {**rec["extra_metrics"], "new_metric": 1.0}
+    assert new["recovery_error"] == rec["recovery_error"]  # the same model scored again: the same numbers
+    for key in ("job_key", "config", "command", "git_commit", "fit_time_s", "env_steps", "finished_at"):
+        assert new.get(key) == rec.get(key), key
+    assert new["rescored"]["previous"] == {"extra_metrics": rec["extra_metrics"]}
+    assert new["rescored"]["command"][:3] == ["gsd-bench", "evaluate", "--checkpoint"]
+    assert not (tmp_path / "pointmaze/extrapolation/bc/seed0.rescore.json").exists()
+    # and a record of another job beside the checkpoint is refused, untouched (exit 2)
+    other = dict(new, job_key="someone-else")
+    path.write_text(json.dumps(other))
+    before = path.read_bytes()
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--replace-record"]) == 2
+    assert "record of another job" in capsys.readouterr().err and path.read_bytes() == before
+    # and without a checkpoint the flag is a usage error
+    with pytest.raises(SystemExit) as exit_:
+        main(["evaluate", "--method", "bc", "--replace-record"])
+    assert exit_.value.code == 2
+
+
 def test_bc_same_seed_same_numbers(tmp_path):
     for out in ("a", "b"):
         main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path / out), "--no-progress"])

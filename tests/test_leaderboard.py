@@ -250,6 +250,27 @@ def test_an_extra_metric_and_a_diagnostic_of_one_name_keep_their_own_values(tmp_
     assert "-7.50" in diagnostics or "-7.5" in diagnostics
 
 
+def test_an_undefined_extra_metric_is_averaged_over_the_seeds_that_have_it(tmp_path):
+    # given TableTennis records where some seeds had < 2 successful latents (no knn_entropy),
+    # when the leaderboard is written, then the entropy cell says over how many seeds it is, a
+    # method with none shows no number, and the legend explains the metric
+    out = tmp_path / "records"
+    for seed in range(3):
+        g = make_record("gsd", seed, 0.1, domain="tabletennis", split="extrapolation")
+        g["extra_metrics"] = {"success_rate": 0.3, **({"knn_entropy": -1.0 - 0.1 * seed} if seed < 2 else {})}
+        write(out, g)
+        b = make_record("bc", seed, 0.5, domain="tabletennis", split="extrapolation")
+        b["extra_metrics"] = {"success_rate": 0.0}
+        write(out, b)
+    lb.write_leaderboards(out, tmp_path / "lb", figures=False)
+    md = (tmp_path / "lb" / "tabletennis-extrapolation.md").read_text()
+    gsd_row = next(line for line in md.splitlines() if line.startswith("| `gsd` | 3 |"))
+    bc_row = next(line for line in md.splitlines() if line.startswith("| `bc` | 3 |"))
+    assert "-1.05 ± 0.05 (n=2)" in gsd_row
+    assert "-20" not in bc_row and "(n=" not in bc_row
+    assert "**k-NN entropy**: Eq. 8" in md
+
+
 @pytest.mark.parametrize("damage", [
     {"recovery_error": None}, {"recovery_error": {"average": {"10": 0.1}, "worst": {}}},
     {"normalized_return": "high"}, {"normalized_return": None}, {"seed": "0"}, {"seed": -1},

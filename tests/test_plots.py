@@ -230,6 +230,17 @@ def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys):
             r["extra_metrics"] = {"success_rate": succ - 0.02 * s, "knn_entropy": ent + 0.1 * s}
             recs.append(r)
     assert_real_png(plots.plot_metrics(recs, tmp_path / "m.png", x="knn_entropy", y="success_rate"), min_kb=5)
+    # and records with success but no entropy (fewer than 2 successful latents) are named, not dropped unsaid
+    for s in range(2):
+        r = make_record("bc", s, domain="tabletennis")
+        r["extra_metrics"] = {"success_rate": 0.0}
+        recs.append(r)
+    from gsd_bench.plots.from_records import _left_out
+    from gsd_bench.records import as_records
+
+    assert _left_out(as_records(recs), "knn_entropy", "success_rate", "quick") == {
+        ("tabletennis", "interpolation"): ["not shown: bc, 2 seeds without knn entropy"]}
+    assert_real_png(plots.plot_metrics(recs, tmp_path / "m2.png", x="knn_entropy", y="success_rate"), min_kb=5)
     # and a pair no record holds is a clear error
     with pytest.raises(ConfigError, match="no records hold both"):
         plots.plot_metrics(recs, tmp_path / "x.png", x="knn_entropy", y="crash_rate")

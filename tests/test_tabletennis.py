@@ -21,11 +21,11 @@ from gsd_bench.domains.tabletennis.ball import (  # noqa: E402
 )
 from gsd_bench.domains.tabletennis.env import ARM_JOINTS, TableTennisEnv  # noqa: E402
 from gsd_bench.evaluator import rollout_pool  # noqa: E402
-from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics  # noqa: E402
+from gsd_bench.domains.tabletennis.metrics import entropy_of, latent_metrics, sample_size_correction  # noqa: E402
 from gsd_bench.domains.tabletennis.success import (  # noqa: E402
     NO_RETURN_HEIGHT, ReturnTracker, return_height, return_index, successful,
 )
-from gsd_bench.metrics import KNN_FLOOR  # noqa: E402
+from gsd_bench.metrics import KNN_FLOOR, knn_entropy  # noqa: E402
 from gsd_bench.rollout import collect  # noqa: E402
 from gsd_bench.splits import intervals  # noqa: E402
 from gsd_bench.types import Rollout  # noqa: E402
@@ -117,10 +117,34 @@ def test_entropy_on_hand_made_values():
     v = np.arange(101, dtype=float) * 0.01  # evenly spaced: the 50th neighbour is 0.25–0.50 away
     from scipy.spatial import cKDTree
     d = cKDTree(v[:, None]).query(v[:, None], k=51)[0][:, 50]
-    assert entropy_of(v, m=101) == pytest.approx(np.mean(np.log(d)))
-    assert entropy_of(np.full(80, 1.5)) == pytest.approx(np.log(KNN_FLOOR))  # ties floored
-    assert entropy_of(np.array([1.5])) == pytest.approx(np.log(KNN_FLOOR))  # nothing to spread
+    assert entropy_of(v, m=101) == np.mean(np.log(d))  # M = m, K = 50: Eq. 8 itself, no correction
+    many = np.random.default_rng(3).uniform(1, 2, 150)
+    assert entropy_of(many) == knn_entropy(many[np.sort(np.random.default_rng(0).choice(150, 100, replace=False))], 50)
+    # ties are floored; the correction for M = 80 (K = 40) is added to the floor
+    assert entropy_of(np.full(80, 1.5)) == pytest.approx(np.log(KNN_FLOOR) + sample_size_correction(80, 40))
+    assert entropy_of(np.array([1.5])) is None  # nothing to spread: undefined
+    assert entropy_of(np.array([])) is None
     assert entropy_of(np.linspace(1, 2, 80)) > entropy_of(np.linspace(1, 1.1, 80))
+
+
+@pytest.mark.parametrize("draw", [
+    lambda rng, m: rng.uniform(1.0, 2.0, m),
+    lambda rng, m: rng.normal(1.5, 0.2, m),
+    lambda rng, m: np.where(rng.random(m) < 0.5, rng.normal(1.2, 0.05, m), rng.normal(1.9, 0.05, m)),
+], ids=["uniform", "normal", "two-cluster"])
+def test_fewer_successful_latents_score_like_the_papers_hundred(draw):
+    # given heights from one distribution, when only M < 100 latents succeed, then Eq. 8 with
+    # K = 50 reads too high, and the corrected estimate agrees with Eq. 8 over the paper's 100
+    rng = np.random.default_rng(0)
+    reps = 300
+    paper = np.mean([knn_entropy(draw(rng, 100), 50) for _ in range(reps)])
+    for m in (20, 56, 80):
+        kept_k = np.mean([knn_entropy(draw(rng, m), min(50, m - 1)) for _ in range(reps)])
+        fixed = np.mean([entropy_of(draw(rng, m)) for _ in range(reps)])
+        assert abs(fixed - paper) < 0.1, (m, fixed, paper)
+        if m < 80:
+            assert kept_k - paper > 0.1, (m, kept_k, paper)  # the bias the correction removes
+    assert sample_size_correction(100, 50) == 0.0
 
 
 def test_latent_metrics_follow_app_e2():
@@ -128,7 +152,8 @@ def test_latent_metrics_follow_app_e2():
     height = np.array([[1.2, 1.4, 1.6, 9.0, 9.0], [1.0] * 5, [1.8] * 5, [1.0] * 5])
     m = latent_metrics(success, height)
     assert m["success_rate"] == 0.5  # ≥ 3 of 5: latents 0 and 2
-    assert m["knn_entropy"] == pytest.approx(np.log(abs(1.4 - 1.8)))  # means 1.4 and 1.8, K lowered to 1
+    # means 1.4 and 1.8: M = 2, K = 1, corrected to M = 100, K = 50
+    assert m["knn_entropy"] == pytest.approx(np.log(abs(1.4 - 1.8)) + sample_size_correction(2, 1))
 
 
 def test_same_seed_same_episode_and_seeds_differ():
@@ -278,12 +303,12 @@ def test_pool_metrics_score_latents_over_their_five_episodes():
                 _episode(NET, NET), _episode(WIDE, NET)]
     m = pool_metrics(episodes)
     assert m["success_rate"] == 0.5
-    assert m["knn_entropy"] == pytest.approx(np.log(KNN_FLOOR))  # one successful latent
+    assert "knn_entropy" not in m  # one successful latent: entropy undefined, left out
 
 
 def test_the_evaluator_hands_the_pool_metrics_all_episodes():
     _, _, extra = rollout_pool(SPEC, Still(), 2, seed=0, who="still arm")
-    assert extra == {"success_rate": 0.0, "knn_entropy": pytest.approx(np.log(KNN_FLOOR))}
+    assert extra == {"success_rate": 0.0}  # no successful latent: no entropy
 
 
 @pytest.mark.parametrize("split", ["interpolation", "extrapolation"])

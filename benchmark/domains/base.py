@@ -23,6 +23,8 @@ class ExtraMetric:
     """Column header (default: the name with spaces for underscores)."""
     decimals: int | None = None
     """Decimals shown (default: three, or two significant digits below 0.01)."""
+    note: str = ""
+    """What the metric is, one or two sentences, printed with the leaderboard's legend."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:

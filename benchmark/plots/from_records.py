@@ -160,9 +160,11 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
     return save(fig, out)
 
 
-def _scatter_panels(records: list[RunRecord], x_of, y_of, labels):
+def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
+                    left_out: Mapping[tuple[str, str], list[str]] | None = None):
     """One panel per (domain, split): each method's mean ± s.e. over seeds of (x_of, y_of), named
-    beside its point; ``labels(ax)`` → (x label, y label), asked once the points are drawn."""
+    beside its point; ``labels(ax)`` → (x label, y label), asked once the points are drawn;
+    ``left_out``: lines naming what a panel could not show, printed at its foot."""
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
@@ -180,12 +182,29 @@ def _scatter_panels(records: list[RunRecord], x_of, y_of, labels):
                         label=m)
             ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
         xlabel, ylabel = labels(ax)
+        notes = (left_out or {}).get((domain, split))
+        if notes:
+            ax.text(0.02, 0.02, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="bottom",
+                    color="0.35")
         ax.set_title(f"{domain} / {split}", fontsize=9)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     _figure_legend(fig, axes)
     return fig
+
+
+def _left_out(records: list[RunRecord], x: str, y: str, budget: str) -> dict[tuple[str, str], list[str]]:
+    """Per (domain, split): the records of ``budget`` holding only one of the two metrics, which a
+    scatter cannot draw (TableTennis leaves its entropy out where < 2 latents succeed), as lines
+    for the panel's foot, so that a method never vanishes unsaid."""
+    missing: dict[tuple[str, str], dict[tuple[str, str], int]] = defaultdict(lambda: defaultdict(int))
+    for r in records:
+        if r.budget == budget and (x in r.extra_metrics) != (y in r.extra_metrics):
+            lacked = y if x in r.extra_metrics else x
+            missing[(r.domain, r.split)][(r.label, lacked.replace("_", " "))] += 1
+    return {cell: [f"not shown: {m}, {n} seed{'s' if n > 1 else ''} without {what}"
+                   for (m, what), n in sorted(by.items())] for cell, by in missing.items()}
 
 
 def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, x: str, y: str,
@@ -195,11 +214,13 @@ def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *,
     ``x="knn_entropy", y="success_rate"`` on TableTennis."""
     from gsd_bench.runner import ConfigError
 
-    records = [r for r in as_records(records) if x in r.extra_metrics and y in r.extra_metrics]
+    every = as_records(records)
+    records = [r for r in every if x in r.extra_metrics and y in r.extra_metrics]
     if not records:
         raise ConfigError(f"no records hold both extra metrics {x!r} and {y!r}")
     records, budget = _select_tier(records, budget)
+    left_out = _left_out(every, x, y, budget)
     fig = _scatter_panels(records, lambda r: r.extra_metrics[x], lambda r: r.extra_metrics[y],
-                          lambda ax: (x.replace("_", " "), y.replace("_", " ")))
+                          lambda ax: (x.replace("_", " "), y.replace("_", " ")), left_out)
     fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)

@@ -98,8 +98,13 @@ SPEC = DomainSpec(
     demo_omegas=command_for,
     pool_metrics=pool_metrics,
     extra_metric_info=(
-        ExtraMetric("success_rate", lower_is_better=False, label="success rate"),
-        ExtraMetric("knn_entropy", lower_is_better=False, label="k-NN entropy", decimals=2),
+        ExtraMetric("success_rate", lower_is_better=False, label="success rate",
+                    note="the fraction of latents whose ball is returned in ≥ 3 of 5 trials (App. E.2)"),
+        ExtraMetric("knn_entropy", lower_is_better=False, label="k-NN entropy", decimals=2,
+                    note="Eq. 8 (K = 50) over 100 successful latents' mean return heights; below 100 "
+                         "successes, at K = M/2 with the Kozachenko–Leonenko sample-size terms, so it "
+                         "reads the same for any M (docs/tabletennis.md); undefined, and not averaged, "
+                         "where fewer than 2 latents succeed (n = seeds that have it)"),
     ),
     notes=(
         "PyBullet: regulation table, 40 mm 2.7 g ball with drag (Cd 0.4), launcher with noise, KUKA iiwa "

@@ -269,6 +269,14 @@ def test_an_undefined_extra_metric_is_averaged_over_the_seeds_that_have_it(tmp_p
     assert "-1.05 ± 0.05 (n=2)" in gsd_row
     assert "-20" not in bc_row and "(n=" not in bc_row
     assert "**k-NN entropy**: Eq. 8" in md
+    assert "re-scored" not in md
+    # and a record re-scored into (--replace-record) says so in the table's provenance
+    g = json.loads((out / "tabletennis/extrapolation/gsd/seed0.json").read_text())
+    g["rescored"] = {"git_commit": "feedbeef0123456789", "previous": {"extra_metrics": {"success_rate": 0.3}}}
+    write(out, g)
+    lb.write_leaderboards(out, tmp_path / "lb", figures=False)
+    md = (tmp_path / "lb" / "tabletennis-extrapolation.md").read_text()
+    assert "- re-scored: 1 record(s) re-evaluated from their checkpoints by `feedbeef0123`" in md
 
 
 @pytest.mark.parametrize("damage", [

@@ -81,6 +81,18 @@ def _commits(records: list[RunRecord]) -> str:
     return ", ".join(f"`{c[:12]}{'-dirty' if c.endswith('-dirty') else ''}`" for c in commits)
 
 
+def _rescored(records: list[RunRecord]) -> list[str]:
+    """A provenance line for records whose evaluation was re-scored into them (``--replace-record``)."""
+    by = sorted({str(r.extra["rescored"].get("git_commit")) for r in records
+                 if isinstance(r.extra.get("rescored"), dict)})
+    if not by:
+        return []
+    n = sum(isinstance(r.extra.get("rescored"), dict) for r in records)
+    return [f"- re-scored: {n} record(s) re-evaluated from their checkpoints by "
+            f"{', '.join(f'`{c[:12]}`' for c in by)} after a metric changed (`gsd-bench evaluate --checkpoint … "
+            f"--replace-record`; the replaced values are in each record's `rescored.previous`)"]
+
+
 def _pool(records: list[RunRecord]) -> str:
     pools = sorted({0 if r.pool_size is None else r.pool_size for r in records})
     eps = sorted({1 if r.episodes_per_behavior is None else r.episodes_per_behavior for r in records})
@@ -130,6 +142,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             f"- pool: {_pool(recs)}",
             f"- seeds: {format_seeds(seeds)} (n per row: {' / '.join(map(str, per_row))})",
             f"- commits: {_commits(recs)}",
+            *_rescored(recs),
             f"- versions: {_versions(recs)}",
             f"- records: {len(recs)} in `{root}/{domain}/{split}/`",
             "- reproduce:", "", "  ```bash",

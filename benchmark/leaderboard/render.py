@@ -176,6 +176,14 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             for sel, matrix in matrices:
                 parts += [f"*{'presets (untuned)' if sel is None else f'configs selected by rule `{sel}`'}*", "",
                           matrix, ""]
+        for col in (c for c in table.columns if c.id in declared_metrics(domain)):
+            matrix = orderings.improvement_matrix(table, column=col)
+            if matrix is not None:
+                better = "lower" if col.lower_is_better else "higher"
+                parts += [f"Probability of improvement on **{col.label}** ({better} is better): the chance that a "
+                          f"random seed of the row's method scores {better} than a random seed of the column's "
+                          f"(seeds without the metric left out; rows at the presets).", "",
+                          matrix, ""]
         grid = selections_mod.tuning_table(selections or [], grid_records or [], domain, split, table.budget)
         if grid is not None:
             from gsd_bench.tuning_rules import RULE_DOCS

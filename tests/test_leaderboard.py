@@ -273,7 +273,7 @@ def test_an_undefined_extra_metric_is_averaged_over_the_seeds_that_have_it(tmp_p
     # and the domain's metrics get their own probability-of-improvement matrices, in their direction
     # (success: gsd's 0.3 beats bc's 0.0 on every seed pair; entropy: bc has no seed with it, no matrix)
     success = md.split("Probability of improvement on **success rate** (higher is better)")[1]
-    assert "| P(row > column) |" in success and "**1.00 [1.00, 1.00] better**" in success.split("| `gsd` |")[1]
+    assert "| P(row > column) |" in success and "**1.00 [1.00, 1.00] better**" in success.split("\n| `gsd` |")[1].splitlines()[0]
     assert "Probability of improvement on **k-NN entropy**" not in md
     # and a record re-scored into (--replace-record) says so in the table's provenance
     g = json.loads((out / "tabletennis/extrapolation/gsd/seed0.json").read_text())

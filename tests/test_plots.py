@@ -221,7 +221,7 @@ def test_a_domain_that_declares_success_is_painted_white_where_the_task_fails(to
     assert _latent_outcomes(model, extent=3.0, resolution=13, seed=0)[3] is None
 
 
-def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys):
+def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys, monkeypatch):
     # Given records of a domain with success_rate and knn_entropy (TableTennis' pair, Fig. 7 right)
     recs = []
     for m, succ, ent in (("oracle-full", 1.0, -0.6), ("gsd", 0.7, -1.5), ("ig", 0.4, -2.5)):
@@ -241,6 +241,18 @@ def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys):
     assert _left_out(as_records(recs), "knn_entropy", "success_rate", "quick") == {
         ("tabletennis", "interpolation"): ["not shown: bc, 2 seeds without knn entropy"]}
     assert_real_png(plots.plot_metrics(recs, tmp_path / "m2.png", x="knn_entropy", y="success_rate"), min_kb=5)
+    # and a point drawn from fewer seeds than its method has says so beside it
+    r = make_record("gsd", 3, domain="tabletennis")
+    r["extra_metrics"] = {"success_rate": 0.0}
+    from gsd_bench.plots import from_records
+
+    drawn = []
+    monkeypatch.setattr(from_records, "save", lambda fig, out: drawn.append(fig) or out)
+    plots.plot_metrics([*recs, r], tmp_path / "m3.png", x="knn_entropy", y="success_rate")
+    monkeypatch.undo()
+    texts = [t.get_text() for ax in drawn[0].axes for t in ax.texts]
+    assert "gsd (n=3 of 4)" in texts and "ig" in texts
+    assert "not shown: bc, 2 seeds without knn entropy\nnot shown: gsd, 1 seed without knn entropy" in texts
     # and a pair no record holds is a clear error
     with pytest.raises(ConfigError, match="no records hold both"):
         plots.plot_metrics(recs, tmp_path / "x.png", x="knn_entropy", y="crash_rate")

@@ -161,10 +161,12 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
 
 
 def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
-                    left_out: Mapping[tuple[str, str], list[str]] | None = None):
+                    left_out: Mapping[tuple[str, str], list[str]] | None = None,
+                    seeds_of: Mapping[tuple[str, str, str], int] | None = None):
     """One panel per (domain, split): each method's mean ± s.e. over seeds of (x_of, y_of), named
     beside its point; ``labels(ax)`` → (x label, y label), asked once the points are drawn;
-    ``left_out``: lines naming what a panel could not show, printed at its foot."""
+    ``left_out``: lines naming what a panel could not show, printed at its foot; ``seeds_of``:
+    each (domain, split, method)'s seeds in all, so that a point drawn from fewer says n."""
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
@@ -180,7 +182,9 @@ def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
             y, ye, _ = mean_se(y_of(r) for r in mine)
             ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
                         label=m)
-            ax.annotate(m, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+            total = (seeds_of or {}).get((domain, split, m), len(mine))
+            name = m if len(mine) >= total else f"{m} (n={len(mine)} of {total})"
+            ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
         xlabel, ylabel = labels(ax)
         notes = (left_out or {}).get((domain, split))
         if notes:
@@ -220,7 +224,11 @@ def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *,
         raise ConfigError(f"no records hold both extra metrics {x!r} and {y!r}")
     records, budget = _select_tier(records, budget)
     left_out = _left_out(every, x, y, budget)
+    seeds_of: dict[tuple[str, str, str], int] = defaultdict(int)
+    for r in every:
+        if r.budget == budget and (x in r.extra_metrics or y in r.extra_metrics):
+            seeds_of[(r.domain, r.split, r.label)] += 1
     fig = _scatter_panels(records, lambda r: r.extra_metrics[x], lambda r: r.extra_metrics[y],
-                          lambda ax: (x.replace("_", " "), y.replace("_", " ")), left_out)
+                          lambda ax: (x.replace("_", " "), y.replace("_", " ")), left_out, seeds_of)
     fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)

@@ -134,10 +134,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         raise ConfigError(f"--tensorboard {args.tensorboard} is a file, not a folder; choose a folder")
     if args.checkpoint and args.replace_record:
-        record, changed = rescore_into_record(Path(args.checkpoint), command=command)
-        print(f"replaced {', '.join(changed) or 'nothing (the re-score matches)'} in "
-              f"{Path(args.checkpoint).parent / ('seed%d.json' % record['seed'])}; the old values are under "
-              f"'rescored.previous'")
+        path, record, changed = rescore_into_record(Path(args.checkpoint), command=command)
+        print(f"replaced {', '.join(changed) or 'nothing (the re-score matches)'} in {path}; the old values are "
+              f"under 'rescored.previous'")
     elif args.checkpoint:
         record = rescore(Path(args.checkpoint), Path(args.out), command=command, method=args.method)
     else:

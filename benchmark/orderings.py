@@ -38,23 +38,20 @@ def interval_table(table: Table) -> str:
     return "\n".join(lines)
 
 
-def improvement_matrix(table: Table, k: int = 10, selection: str | None = None,
-                       column: Column | None = None) -> str | None:
-    """P(row's method has a lower test-average error at K than the column's), over seed pairs,
-    with its 95 % bootstrap interval; *better*/*worse* when the interval excludes 0.5. Rows are
-    compared only with rows chosen the same way (``selection``: None = the presets, else a rule).
-    ``column``: another of the table's columns instead (a domain's extra metric, better in the
-    direction it declares)."""
+def improvement_matrix(table: Table, column: Column, selection: str | None = None) -> str | None:
+    """P(row's method is better on ``column`` than the column's method — lower or higher, as the
+    column declares), over seed pairs, with its 95 % bootstrap interval; *better*/*worse* when the
+    interval excludes 0.5. Rows are compared only with rows chosen the same way (``selection``:
+    None = the presets, else a rule)."""
     from gsd_bench.statistics import improvement_ci, verdict
 
-    col_id = f"test_average_k{k}" if column is None else column.id
-    lower = True if column is None else column.lower_is_better
-    rows = [r for r in table.rows if not is_reference(r.method) and r.selection == selection
-            and len(seed_values(r, col_id, table.columns)) >= 2]
+    lower = column.lower_is_better
+    candidates = [r for r in table.rows if not is_reference(r.method) and r.selection == selection]
+    values = {id(r): seed_values(r, column.id, table.columns) for r in candidates}
+    rows = [r for r in candidates if len(values[id(r)]) >= 2]
     if len(rows) < 2:
         return None
-    head = "P(row < column)" if column is None else f"P(row {'<' if lower else '>'} column)"
-    lines = [f"| {head} | " + " | ".join(f"`{r.label}`" for r in rows) + " |",
+    lines = [f"| P(row {'<' if lower else '>'} column) | " + " | ".join(f"`{r.label}`" for r in rows) + " |",
              "|---|" + "---|" * len(rows)]
     for a in rows:
         cells = []
@@ -62,8 +59,7 @@ def improvement_matrix(table: Table, k: int = 10, selection: str | None = None,
             if a is b:
                 cells.append("")
                 continue
-            ci = improvement_ci(seed_values(a, col_id, table.columns), seed_values(b, col_id, table.columns),
-                                lower_is_better=lower)
+            ci = improvement_ci(values[id(a)], values[id(b)], lower_is_better=lower)
             v = verdict(ci)
             text = f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}]"
             cells.append(f"**{text} {v}**" if v != "n.s." else f"{text} n.s.")

@@ -318,22 +318,18 @@ def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
                             path=rescore_path(model.job, out), rescore_of=str(checkpoint))
 
 
-EVALUATION_KEYS = ("pool_size", "episodes_per_behavior", "recovery_error", "train_recovery_error",
-                   "normalized_return", "extra_metrics", "desired", "factor_summary", "factor_spread")
-"""What a re-score recomputes (the pool and every metric); the rest of a record is its training's."""
-
-
 def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
-                        command: list[str] | None = None) -> tuple[dict[str, Any], list[str]]:
+                        command: list[str] | None = None) -> tuple[Path, dict[str, Any], list[str]]:
     """Re-score a saved model and write the new evaluation into its own training record
     (``gsd-bench evaluate --checkpoint … --replace-record``): after a metric's definition changed,
-    this updates a record without retraining it. Returns the record and the keys that changed.
+    this updates a record without retraining it. Returns the record's path, the record and the
+    keys that changed.
 
     The record beside the checkpoint (``seed<N>.json`` of the same folder) must be that job's
     (same job key), else ``ConfigError`` and nothing is written. Training provenance (config,
-    command, commit, fit time, env steps, population) stays; ``EVALUATION_KEYS`` are replaced, and
-    ``rescored`` records the re-score's commit, command, versions, time and every replaced value
-    as it was (``previous``), so nothing is lost."""
+    command, commit, fit time, env steps, population) stays; the evaluation (``_score``'s keys) is
+    replaced, and ``rescored`` records the re-score's commit, command, versions, host, time and
+    every replaced value as it was (``previous``; earlier re-scores in ``history``)."""
     from gsd_bench.records import RecordError, RunRecord
 
     checkpoint = Path(checkpoint)
@@ -350,32 +346,21 @@ def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
     if old.get("job_key") != model.job.key():
         raise ConfigError(f"{path} is the record of another job (key {old.get('job_key')}) than the checkpoint "
                           f"{checkpoint} ({model.job.key()}); nothing was replaced")
-    out = checkpoint.parent
-    for _ in model.job.run_dir(Path(".")).parts:  # the results folder the record tree hangs from
-        out = out.parent
-    if model.job.run_dir(out).resolve() != checkpoint.parent.resolve():
-        raise ConfigError(f"{checkpoint} is not in its job's place in a results folder "
-                          f"(…/{model.job.run_dir(Path('.'))}/); re-score without --replace-record")
-    budget = get_budget(model.spec, model.job.budget)
-    fresh = _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command,
-                             rescore_of=str(checkpoint), write=False)
-    changed = [k for k in EVALUATION_KEYS if fresh.get(k) != old.get(k)]
-    record = {**old, **{k: fresh[k] for k in EVALUATION_KEYS if k in fresh}}
-    record["rescored"] = {
-        "git_commit": fresh["git_commit"], "command": fresh["command"], "versions": fresh["versions"],
-        "host": fresh["host"], "finished_at": fresh["finished_at"], "eval_time_s": fresh["eval_time_s"],
-        "previous": {k: old.get(k) for k in changed},
-        "history": [*old.get("rescored", {}).get("history", []),
-                    *([{k: v for k, v in old["rescored"].items() if k != "history"}] if "rescored" in old else [])],
-    }
+    evaluation, eval_time = _score(model.job, model.spec, get_budget(model.spec, model.job.budget), model.method)
+    changed = [k for k, v in evaluation.items() if v != old.get(k)]
+    earlier = old.get("rescored")
+    history = [] if earlier is None else [*earlier.get("history", []),
+                                          {k: v for k, v in earlier.items() if k != "history"}]
+    record = {**old, **evaluation, "rescored": {**_made_by(command), "eval_time_s": eval_time,
+                                                "previous": {k: old.get(k) for k in changed}, "history": history}}
     RunRecord.from_json(record, path=path)  # a valid record, or nothing is written
     write_record(path, record)
-    return record, changed
+    return path, record, changed
 
 
-def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
-                     rescore_of: str | None = None, extra: dict[str, Any] | None = None,
-                     write: bool = True) -> dict[str, Any]:
+def _score(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any) -> tuple[dict[str, Any], float]:
+    """A trained method's pool scored by the protocol: the record's evaluation keys, and the wall
+    time it took."""
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
     if not (callable(getattr(behaviors, "act", None)) and callable(getattr(behaviors, "reset", None))):
@@ -384,7 +369,24 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         raise BehaviorError(f"method {job.method!r}: behaviors() returned {type(behaviors).__name__}, which has "
                             f"no act(obs) and reset() (see gsd_bench.api.Behaviors)")
     result = evaluate_pool(spec, job.split, behaviors, budget.pool_size, seed=job.seed, who=f"method {job.method!r}")
-    eval_time = time.perf_counter() - t0
+    evaluation = {"pool_size": budget.pool_size, "episodes_per_behavior": spec.episodes_per_behavior, **result.metrics}
+    return evaluation, time.perf_counter() - t0
+
+
+def _made_by(command: list[str] | None) -> dict[str, Any]:
+    """Who made a record or a re-score: versions, commit, command line, host, time."""
+    return {
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "command": command if command is not None else list(sys.argv),
+        "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": dict(cpu_kind())},
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
+                     rescore_of: str | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    evaluation, eval_time = _score(job, spec, budget, method)
     record = {
         "schema_version": SCHEMA_VERSION,
         "method": job.method,
@@ -393,9 +395,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "split": job.split,
         "seed": job.seed,
         "budget": job.budget,
-        "pool_size": budget.pool_size,
-        "episodes_per_behavior": spec.episodes_per_behavior,
-        **result.metrics,
+        **evaluation,
         "env_steps": int(getattr(method, "env_steps_used", 0)),
         "wall_time_s": fit_time + eval_time,
         "fit_time_s": fit_time,
@@ -405,11 +405,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "config": method_config(method),
         "diagnostics": method_diagnostics(method),
         "checkpoint": str(job.checkpoint_dir(out).relative_to(job.root(out))) if saved else None,
-        "versions": versions(),
-        "git_commit": git_commit(),
-        "command": command if command is not None else list(sys.argv),
-        "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": dict(cpu_kind())},
-        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **_made_by(command),
     }
     if rescore_of is not None:
         record["rescore_of"] = rescore_of
@@ -417,8 +413,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         if key in record:
             raise ValueError(f"extra record key {key!r} would replace a standard one")
         record[key] = value
-    if write:
-        write_record(path or job.record_path(out), record)
+    write_record(path or job.record_path(out), record)
     return record
 
 

@@ -235,10 +235,11 @@ def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys, monkeypatch
         r = make_record("bc", s, domain="tabletennis")
         r["extra_metrics"] = {"success_rate": 0.0}
         recs.append(r)
-    from gsd_bench.plots.from_records import _left_out
+    from gsd_bench.plots.from_records import _foot_lines, _missing
     from gsd_bench.records import as_records
 
-    assert _left_out(as_records(recs), "knn_entropy", "success_rate", "quick") == {
+    missing = _missing(as_records(recs), "knn_entropy", "success_rate", "quick")
+    assert {cell: _foot_lines(by) for cell, by in missing.items()} == {
         ("tabletennis", "interpolation"): ["not shown: bc, 2 seeds without knn entropy"]}
     assert_real_png(plots.plot_metrics(recs, tmp_path / "m2.png", x="knn_entropy", y="success_rate"), min_kb=5)
     # and a point drawn from fewer seeds than its method has says so beside it

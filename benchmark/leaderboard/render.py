@@ -83,12 +83,11 @@ def _commits(records: list[RunRecord]) -> str:
 
 def _rescored(records: list[RunRecord]) -> list[str]:
     """A provenance line for records whose evaluation was re-scored into them (``--replace-record``)."""
-    by = sorted({str(r.extra["rescored"].get("git_commit")) for r in records
-                 if isinstance(r.extra.get("rescored"), dict)})
-    if not by:
+    rescores = [r.extra["rescored"] for r in records if isinstance(r.extra.get("rescored"), dict)]
+    if not rescores:
         return []
-    n = sum(isinstance(r.extra.get("rescored"), dict) for r in records)
-    return [f"- re-scored: {n} record(s) re-evaluated from their checkpoints by "
+    by = sorted({str(x.get("git_commit")) for x in rescores})
+    return [f"- re-scored: {len(rescores)} record(s) re-evaluated from their checkpoints by "
             f"{', '.join(f'`{c[:12]}`' for c in by)} after a metric changed (`gsd-bench evaluate --checkpoint … "
             f"--replace-record`; the replaced values are in each record's `rescored.previous`)"]
 
@@ -165,7 +164,8 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
             "observed values, so read them as a lower bound on the uncertainty).", "",
             orderings.interval_table(table), "",
         ]
-        matrices = [(sel, orderings.improvement_matrix(table, selection=sel))
+        headline = next(c for c in table.columns if c.id == "test_average_k10")
+        matrices = [(sel, orderings.improvement_matrix(table, headline, selection=sel))
                     for sel in [None, *sorted({r.selection for r in table.rows if r.selection})]]
         matrices = [(sel, m) for sel, m in matrices if m is not None]
         if matrices:
@@ -177,7 +177,7 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
                 parts += [f"*{'presets (untuned)' if sel is None else f'configs selected by rule `{sel}`'}*", "",
                           matrix, ""]
         for col in (c for c in table.columns if c.id in declared_metrics(domain)):
-            matrix = orderings.improvement_matrix(table, column=col)
+            matrix = orderings.improvement_matrix(table, col)
             if matrix is not None:
                 better = "lower" if col.lower_is_better else "higher"
                 parts += [f"Probability of improvement on **{col.label}** ({better} is better): the chance that a "

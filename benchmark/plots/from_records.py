@@ -161,12 +161,11 @@ def plot_tradeoff(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
 
 
 def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
-                    left_out: Mapping[tuple[str, str], list[str]] | None = None,
-                    seeds_of: Mapping[tuple[str, str, str], int] | None = None):
+                    missing: Mapping[tuple[str, str], Mapping[tuple[str, str], int]] | None = None):
     """One panel per (domain, split): each method's mean ± s.e. over seeds of (x_of, y_of), named
     beside its point; ``labels(ax)`` → (x label, y label), asked once the points are drawn;
-    ``left_out``: lines naming what a panel could not show, printed at its foot; ``seeds_of``:
-    each (domain, split, method)'s seeds in all, so that a point drawn from fewer says n."""
+    ``missing`` (``_missing``): seeds that could not be drawn, named at the panel's foot and
+    counted beside their method's point ("(n=3 of 5)")."""
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
@@ -182,11 +181,11 @@ def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
             y, ye, _ = mean_se(y_of(r) for r in mine)
             ax.errorbar(x, y, xerr=xe or 0.0, yerr=ye or 0.0, fmt="o", capsize=3, color=style[m]["color"],
                         label=m)
-            total = (seeds_of or {}).get((domain, split, m), len(mine))
-            name = m if len(mine) >= total else f"{m} (n={len(mine)} of {total})"
+            lacking = sum(n for (label, _), n in (missing or {}).get((domain, split), {}).items() if label == m)
+            name = f"{m} (n={len(mine)} of {len(mine) + lacking})" if lacking else m
             ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
         xlabel, ylabel = labels(ax)
-        notes = (left_out or {}).get((domain, split))
+        notes = _foot_lines((missing or {}).get((domain, split), {}))
         if notes:
             ax.text(0.02, 0.02, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="bottom",
                     color="0.35")
@@ -198,17 +197,21 @@ def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
     return fig
 
 
-def _left_out(records: list[RunRecord], x: str, y: str, budget: str) -> dict[tuple[str, str], list[str]]:
-    """Per (domain, split): the records of ``budget`` holding only one of the two metrics, which a
-    scatter cannot draw (TableTennis leaves its entropy out where < 2 latents succeed), as lines
-    for the panel's foot, so that a method never vanishes unsaid."""
+def _missing(records: list[RunRecord], x: str, y: str, budget: str) -> dict[tuple[str, str], dict[tuple[str, str], int]]:
+    """Per (domain, split): how many seeds of each (method, metric lacked) of ``budget`` hold only
+    one of the two metrics, which a scatter cannot draw (TableTennis leaves its entropy out where
+    < 2 latents succeed)."""
     missing: dict[tuple[str, str], dict[tuple[str, str], int]] = defaultdict(lambda: defaultdict(int))
     for r in records:
         if r.budget == budget and (x in r.extra_metrics) != (y in r.extra_metrics):
             lacked = y if x in r.extra_metrics else x
             missing[(r.domain, r.split)][(r.label, lacked.replace("_", " "))] += 1
-    return {cell: [f"not shown: {m}, {n} seed{'s' if n > 1 else ''} without {what}"
-                   for (m, what), n in sorted(by.items())] for cell, by in missing.items()}
+    return missing
+
+
+def _foot_lines(missing: Mapping[tuple[str, str], int]) -> list[str]:
+    """One panel's ``_missing`` as lines for its foot, so that a method never vanishes unsaid."""
+    return [f"not shown: {m}, {n} seed{'s' if n > 1 else ''} without {what}" for (m, what), n in sorted(missing.items())]
 
 
 def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, x: str, y: str,
@@ -223,12 +226,7 @@ def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *,
     if not records:
         raise ConfigError(f"no records hold both extra metrics {x!r} and {y!r}")
     records, budget = _select_tier(records, budget)
-    left_out = _left_out(every, x, y, budget)
-    seeds_of: dict[tuple[str, str, str], int] = defaultdict(int)
-    for r in every:
-        if r.budget == budget and (x in r.extra_metrics or y in r.extra_metrics):
-            seeds_of[(r.domain, r.split, r.label)] += 1
     fig = _scatter_panels(records, lambda r: r.extra_metrics[x], lambda r: r.extra_metrics[y],
-                          lambda ax: (x.replace("_", " "), y.replace("_", " ")), left_out, seeds_of)
+                          lambda ax: (x.replace("_", " "), y.replace("_", " ")), _missing(every, x, y, budget))
     fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)

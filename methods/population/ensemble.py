@@ -54,7 +54,7 @@ from gsd_bench.methods.constraints import LagrangeMultiplier
 from gsd_bench.methods.decoder import LOG_STD_MAX, LOG_STD_MIN, GaussianDecoder, gaussian_log_prob
 from gsd_bench.methods.discriminators import ConditionedDistillation, Discriminator
 from gsd_bench.methods.population.elementwise import sigmoid
-from gsd_bench.methods.population.linear import _linear, batched_linear_is_exact  # noqa: F401  (re-exported)
+from gsd_bench.methods.population.linear import _linear
 from gsd_bench.methods.ppo import GaussianPolicy
 
 _ACTIVATIONS: dict[type[nn.Module], Callable[[torch.Tensor], torch.Tensor]] = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu}

@@ -41,9 +41,8 @@ SUBSAMPLE_SEED = 0
 
 def sample_size_correction(m: int, k: int, *, paper_m: int = ENTROPY_SAMPLE, paper_k: int = KNN_K) -> float:
     """[ψ(m) − ψ(k)] − [ψ(paper_m) − ψ(paper_k)]: what makes Eq. 8 over m values with the k-th
-    neighbour estimate the same quantity as over the paper's 100 values with the 50th (0 there)."""
-    if (m, k) == (paper_m, paper_k):
-        return 0.0
+    neighbour estimate the same quantity as over the paper's 100 values with the 50th (exactly 0
+    there: the same two digamma differences)."""
     return float((digamma(m) - digamma(k)) - (digamma(paper_m) - digamma(paper_k)))
 
 

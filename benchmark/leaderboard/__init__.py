@@ -23,13 +23,14 @@ never import higher ones, and the figures come from ``gsd_bench.plots``, which k
 ``commands``  the commands that reproduce a table (``sweep_command``, ``reproduce_commands``, …)
 ``render``    tables → Markdown pages, CSVs and the index
 ``write``     ``write_leaderboards``: a records folder → the output folder
-``cli``       ``add_parser`` and ``cmd_leaderboard``
+``compare``   ``write_comparison``: a re-run's records against the same jobs' records (``gsd-bench compare``)
+``cli``       ``add_parser``, ``cmd_leaderboard`` and ``cmd_compare``
 ============  ==================================================================================
 """
 
 from __future__ import annotations
 
-from gsd_bench.leaderboard.cli import add_parser, cmd_leaderboard
+from gsd_bench.leaderboard.cli import add_parser, cmd_compare, cmd_leaderboard
 from gsd_bench.leaderboard.commands import (checkpoint_figure_command, leaderboard_command, records_root,
                                             reproduce_commands, sweep_command)
 from gsd_bench.leaderboard.render import GENERATED, fmt_cell, markdown_table, render_csv, render_index, render_markdown
@@ -40,7 +41,7 @@ from gsd_bench.staleness import drop_stale  # re-exported: tables and figures sh
 
 __all__ = [
     "COLLAPSED", "GENERATED", "TIER_ORDER", "Column", "Row", "Table", "add_parser", "build_tables",
-    "checkpoint_figure_command", "cmd_leaderboard", "declared_metrics", "diagnostic_columns", "drop_stale",
+    "checkpoint_figure_command", "cmd_compare", "cmd_leaderboard", "declared_metrics", "diagnostic_columns", "drop_stale",
     "fmt_cell", "leaderboard_command", "load_records", "main_columns", "markdown_table", "records_root",
     "recovery_columns", "render_csv", "render_index", "render_markdown", "reproduce_commands", "sweep_command",
     "write_leaderboards",

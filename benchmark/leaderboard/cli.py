@@ -1,4 +1,4 @@
-"""``gsd-bench leaderboard``: the subcommand's options."""
+"""``gsd-bench leaderboard`` and ``gsd-bench compare``: the subcommands' options."""
 
 from __future__ import annotations
 
@@ -22,6 +22,19 @@ def add_parser(subparsers) -> None:
     s.add_argument("--include-stale", action="store_true",
                    help="keep records made with another config than the method's current preset (left out by default)")
     s.set_defaults(func=cmd_leaderboard)
+    c = subparsers.add_parser("compare", help="a re-run's records against the records of the same jobs (statistically the same?)",
+                              description="Compare the records under --against with those of the same jobs under --results: "
+                                          "per method and headline metric, both sides' bootstrap intervals, whether they "
+                                          "overlap, P(re-run better) and how many seeds were reproduced bit for bit.",
+                              formatter_class=argparse.RawDescriptionHelpFormatter,
+                              epilog="example:\n  gsd-bench compare --results leaderboards/records "
+                                     "--against evidence/population-rerun --out leaderboards/population-rerun.md")
+    c.add_argument("--results", required=True, help="the reference records folder (e.g. the committed records)")
+    c.add_argument("--against", required=True, help="the re-run's records folder")
+    c.add_argument("--out", required=True, help="the Markdown page to write")
+    c.add_argument("--include-stale", action="store_true", help="keep records made with another config than the "
+                                                                 "method's current preset (left out by default)")
+    c.set_defaults(func=cmd_compare)
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -35,4 +48,17 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         raise OutputError(str(exc)) from exc
     for p in paths:
         print(f"wrote {p}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from gsd_bench.leaderboard.compare import write_comparison
+    from gsd_bench.runner import OutputError
+
+    try:
+        path = write_comparison(Path(args.results), Path(args.against), Path(args.out),
+                                include_stale=args.include_stale)
+    except FileNotFoundError as exc:
+        raise OutputError(str(exc)) from exc
+    print(f"wrote {path}")
     return 0

@@ -84,14 +84,28 @@ def can_share(a: JobSpec, b: JobSpec) -> bool:
     return (plans[0].get("bc_weight", 0) > 0) == (plans[1].get("bc_weight", 0) > 0)
 
 
-def group_jobs(jobs: Sequence[JobSpec], size: int) -> list[list[JobSpec]]:
+def saved_point(job: JobSpec, out: Path) -> int | None:
+    """The iteration after which ``job``'s checkpoint folder under ``out`` holds its training state
+    (None: none, or its method's twin cannot tell) — through the twin's ``saved_iteration``."""
+    if not supports(job.method):
+        return None
+    hook = getattr(twin(make_method(job.method)), "saved_iteration", None)
+    return hook(job.checkpoint_dir(out)) if callable(hook) else None
+
+
+def group_jobs(jobs: Sequence[JobSpec], size: int, points: dict[str, int | None] | None = None) -> list[list[JobSpec]]:
     """``jobs`` in populations of at most ``size`` members, in their order: consecutive jobs join
     the current population while they can share it (``can_share`` with its first member); jobs of
-    methods without a population twin stay alone (one-job groups run as ordinary single runs)."""
+    methods without a population twin stay alone (one-job groups run as ordinary single runs).
+    ``points`` (job key → the iteration its resumable state was saved after, None: starts afresh)
+    keeps apart jobs that would resume from different points, so that no saved state is thrown
+    away: a population starts from one point for all its members."""
+    points = points or {}
     groups: list[list[JobSpec]] = []
     for job in jobs:
         g = groups[-1] if groups else None
         if (supports(job.method) and g is not None and len(g) < size and can_share(g[0], job)
+                and points.get(job.key()) == points.get(g[0].key())
                 and all(j.record_path(Path(".")) != job.record_path(Path(".")) for j in g)):
             g.append(job)
         else:
@@ -196,6 +210,6 @@ def run_population_or_restart(jobs: Sequence[JobSpec], out: Path | Sequence[Path
         return run_population(jobs, out, resume=False, **kwargs)
 
 
-__all__ = ["DEVICES", "PopulationJobError", "can_share", "check_device", "group_jobs", "population_key",
+__all__ = ["DEVICES", "PopulationJobError", "can_share", "check_device", "group_jobs", "population_key", "saved_point",
            "run_population", "run_population_or_restart", "state_path", "supports"]
 

@@ -112,9 +112,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--backend", default="local", choices=("local", "ray"), help="where jobs run (default: local)")
     s.add_argument("--address", help="Ray cluster address")
     s.add_argument("--retries", type=number_arg(int, 0, high=100), default=1, help="retries of a failed job (default: 1)")
-    s.add_argument("--population", type=population_arg, default=1, metavar="P",
-                   help="train up to P jobs of a method (its seeds and grid points) as one batched population, or auto (gsd-bench "
-                        "sweep --population; default: 1)")
+    s.add_argument("--population", type=population_arg, default="auto", metavar="P",
+                   help="train up to P jobs of a method (its seeds and grid points) as one batched population, auto, or 1 "
+                        "for single runs (gsd-bench sweep --population; default: auto)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -76,6 +76,18 @@ def write_train_state(path: Path, *, iteration: int, config: dict, nets: Mapping
     atomic_write_bytes(Path(path), buf.getvalue())
 
 
+def saved_iteration(path: Path) -> int | None:
+    """The iteration the training state at ``path`` was saved after (None: no readable state) —
+    read to plan a sweep, not to resume (``read_train_state`` checks the config and loads)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        return int(torch.load(path, weights_only=True)["iteration"])
+    except Exception:  # unreadable: resuming it will say so
+        return None
+
+
 def read_train_state(path: Path, *, config: dict, nets: Mapping[str, nn.Module],
                      opts: Mapping[str, torch.optim.Optimizer], gen: torch.Generator) -> tuple[int, Any] | None:
     """Load the state at ``path`` into ``nets``, ``opts`` and ``gen``; returns (iteration to continue

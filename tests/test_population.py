@@ -642,6 +642,30 @@ def test_auto_population_size_keeps_every_worker_busy():
         population_arg("0")
 
 
+def test_only_jobs_saved_at_one_point_are_batched_so_no_saved_state_is_thrown_away(tmp_path):
+    # given four seeds of ig: 0 and 1 saved after iteration 3 (a killed population), 2 after
+    # iteration 5 (a killed single run), 3 never started
+    from collections import deque
+
+    from gsd_bench.sweep.backends import Pending
+    from gsd_bench.sweep.population import group_pending
+
+    jobs = [JobSpec(method="ig", budget="smoke", seed=s) for s in range(4)]
+    for job, iteration in zip(jobs, (3, 3, 5)):
+        job.checkpoint_dir(tmp_path).mkdir(parents=True)
+        torch.save({"iteration": iteration}, job.checkpoint_dir(tmp_path) / "train_state.pt")
+
+    def tasks(**kw):
+        queue = deque(Pending(job=j, attempt=1, resume=False) for j in jobs)
+        return [[m.job.seed for m in t.members()] for t in group_pending(queue, 4, **kw)]
+
+    # when a sweep groups them, then each saved point gets a population of its own
+    assert tasks(out=tmp_path) == [[0, 1], [2], [3]]
+    # a --force sweep starts every job afresh, so all four share one; without a folder nothing is known
+    assert tasks(out=tmp_path, force=True) == [[0, 1, 2, 3]]
+    assert tasks() == [[0, 1, 2, 3]]
+
+
 def test_auto_population_sweep_writes_the_single_runs_records(tmp_path, capsys):
     from gsd_bench.cli import main
 
@@ -649,8 +673,12 @@ def test_auto_population_sweep_writes_the_single_runs_records(tmp_path, capsys):
             "--workers", "2", "--no-progress", "--set", "bc_warmstart_steps=50"]
     assert main([*args, "--population", "auto", "--dry-run", "--out", str(tmp_path / "p")]) == 0
     assert "population of 2" in capsys.readouterr().out  # 3 jobs on 2 workers: 2 + 1
-    assert main([*args, "--population", "auto", "--out", str(tmp_path / "p")]) == 0
-    assert main([*args, "--out", str(tmp_path / "s")]) == 0
+    assert main([*args, "--dry-run", "--out", str(tmp_path / "p")]) == 0
+    assert "population of 2" in capsys.readouterr().out  # auto is the default
+    assert main([*args, "--population", "1", "--dry-run", "--out", str(tmp_path / "p")]) == 0
+    assert "population of" not in capsys.readouterr().out
+    assert main([*args, "--out", str(tmp_path / "p")]) == 0
+    assert main([*args, "--population", "1", "--out", str(tmp_path / "s")]) == 0
     for seed in range(3):
         rel = f"pointmaze/extrapolation/ig/seed{seed}.json"
         a, b = (json.loads((tmp_path / d / rel).read_text()) for d in ("p", "s"))

@@ -110,7 +110,7 @@ def test_tune_batches_grid_points_into_one_population_and_keeps_the_point_folder
             "--budget", "smoke", "--workers", "1", "--no-progress"]
     # when the grid runs as populations of 4, and again one job at a time
     assert main(args + ["--out", str(tmp_path / "pop"), "--population", "4"]) == 0
-    assert main(args + ["--out", str(tmp_path / "single")]) == 0
+    assert main(args + ["--out", str(tmp_path / "single"), "--population", "1"]) == 0
     for overrides in points:
         label = tune.point_label(overrides)
         for seed in (0, 1):

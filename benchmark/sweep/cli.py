@@ -42,11 +42,11 @@ def add_parser(subparsers) -> None:
                    help="retries of a failed job (default: 1)")
     s.add_argument("--timeout", type=number_arg(float, 0, inclusive=False), metavar="SECONDS",
                    help="kill a job attempt running longer than this")
-    s.add_argument("--population", type=population_arg, default=1, metavar="P",
+    s.add_argument("--population", type=population_arg, default="auto", metavar="P",
                    help="train up to P jobs that differ only in seed as one batched population, each still "
-                        "with its own record (online methods ig, ig-con, ig-condist, gsd, ig-lipz, "
-                        "ig-condist-lipz), or auto: ⌈pending jobs / workers⌉ (at most 16), so no worker "
-                        "idles (default: 1)")
+                        "with its own record, on CPU bit for bit its single run's (online methods ig, ig-con, "
+                        "ig-condist, gsd, ig-lipz, ig-condist-lipz); auto: ⌈pending jobs / workers⌉ (at most "
+                        "16), so no worker idles; 1: single runs (default: auto)")
     s.add_argument("--device", default="cpu",
                    help="where populations train: cpu, cuda or cuda:<index> (default: cpu; recorded per record)")
     s.add_argument("--force", action="store_true",
@@ -89,8 +89,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             size = auto_size(len(todo), default_workers(args.workers, args.cpus_per_job, len(todo)))
         if size > 1:
             from gsd_bench.population import group_jobs
+            from gsd_bench.sweep.population import resume_points
 
-            for group in group_jobs(todo, size):
+            for group in group_jobs(todo, size, resume_points(todo, out, force=args.force)):
                 if len(group) > 1:
                     print(f"population of {len(group)} on {args.device}: " + ", ".join(job_label(j) for j in group))
         return 0

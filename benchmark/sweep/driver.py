@@ -124,7 +124,7 @@ def sweep(
         if population > 1:
             from gsd_bench.sweep.population import group_pending
 
-            queue = group_pending(queue, population, device=device)
+            queue = group_pending(queue, population, device=device, out=out, force=force)
         _drive(queue, outcomes, out, retries, progress, runner, force=force)
     return SweepSummary(outcomes=list(outcomes.values()), out=out, backend=backend, workers=slots,
                         wall_time_s=time.perf_counter() - t0)

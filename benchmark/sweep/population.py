@@ -14,8 +14,10 @@ members' own (a member retried alone resumes from its own checkpoint as an ordin
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 
 from gsd_bench.sweep.backends import Pending
+from gsd_bench.sweep.jobs import should_resume
 
 
 AUTO_MAX = 16
@@ -31,20 +33,31 @@ def auto_size(n_jobs: int, workers: int) -> int:
     return max(1, min(AUTO_MAX, -(-n_jobs // max(1, workers))))
 
 
-def group_pending(queue: deque[Pending], size: int, *, device: str = "cpu") -> deque[Pending]:
-    """The queue with its jobs in population tasks of at most ``size`` members (order kept)."""
+def resume_points(jobs: list, out: Path, *, force: bool = False) -> dict[str, int | None]:
+    """Job key → the iteration its checkpoint would resume from (None: it starts afresh — no
+    state, another job's, a stale finished run's, or ``force``: a first attempt starts over)."""
+    from gsd_bench.population import saved_point
+
+    return {j.key(): None if force or not should_resume(j, out) else saved_point(j, out) for j in jobs}
+
+
+def group_pending(queue: deque[Pending], size: int, *, device: str = "cpu", out: Path | None = None,
+                  force: bool = False) -> deque[Pending]:
+    """The queue with its jobs in population tasks of at most ``size`` members (order kept); with
+    ``out``, jobs that would resume from different saved points are never batched together."""
     from gsd_bench.population import group_jobs
 
     if size <= 1:
         return queue
     by_key = {p.job.key(): p for p in queue}
-    out: deque[Pending] = deque()
-    for jobs in group_jobs([p.job for p in queue], size):
+    tasks: deque[Pending] = deque()
+    jobs_in = [p.job for p in queue]
+    for jobs in group_jobs(jobs_in, size, None if out is None else resume_points(jobs_in, out, force=force)):
         members = [by_key[j.key()] for j in jobs]
         if len(members) == 1:
-            out.append(members[0])
+            tasks.append(members[0])
         else:
             first = members[0]
-            out.append(Pending(job=first.job, attempt=first.attempt, resume=False, force=first.force,
-                               group=members, device=device))
-    return out
+            tasks.append(Pending(job=first.job, attempt=first.attempt, resume=False, force=first.force,
+                                 group=members, device=device))
+    return tasks

@@ -41,6 +41,7 @@ from gsd_bench.api import Budget, ResumeError, Task, atomic_write_bytes
 from gsd_bench.methods.blocks import DemoTensors, demo_tensors, obs_clip, observation_normaliser
 from gsd_bench.methods.decoder import gaussian_log_prob
 from gsd_bench.methods.online import OnlineConfig, OnlineImitation
+from gsd_bench.methods.persistence import TRAIN_STATE, saved_iteration
 from gsd_bench.methods.population.elementwise import softplus
 from gsd_bench.methods.population.ensemble import Ensemble, ensemble_of
 from gsd_bench.methods.population.envs import MemberEnvs
@@ -130,6 +131,13 @@ class PopulationOnline:
     """What the class raises for members it cannot batch together (the runner reports it, exit 2)."""
     iteration_hook: ClassVar[Callable[["PopulationOnline", int], None] | None] = None
     """Instrumentation seam called after every iteration (tests inject interruptions here)."""
+
+    @staticmethod
+    def saved_iteration(checkpoint_dir: Path) -> int | None:
+        """The iteration a member's single-run state in ``checkpoint_dir`` was saved after (None:
+        none). Members resumed to different points cannot be batched (``_restart_members``), so a
+        sweep puts only members saved at one point into one population."""
+        return saved_iteration(Path(checkpoint_dir) / TRAIN_STATE)
 
     def __init__(self, members: Sequence[OnlineImitation], seeds: Sequence[int], *, device: str = "cpu",
                  exact: bool | None = None, state_path: Path | None = None, resume: bool = False,

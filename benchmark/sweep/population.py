@@ -50,10 +50,10 @@ def group_pending(queue: deque[Pending], size: int, *, device: str = "cpu", out:
     if size <= 1:
         return queue
     by_key = {p.job.key(): p for p in queue}
+    jobs = [p.job for p in queue]
     tasks: deque[Pending] = deque()
-    jobs_in = [p.job for p in queue]
-    for jobs in group_jobs(jobs_in, size, None if out is None else resume_points(jobs_in, out, force=force)):
-        members = [by_key[j.key()] for j in jobs]
+    for group in group_jobs(jobs, size, None if out is None else resume_points(jobs, out, force=force)):
+        members = [by_key[j.key()] for j in group]
         if len(members) == 1:
             tasks.append(members[0])
         else:

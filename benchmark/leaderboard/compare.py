@@ -19,6 +19,7 @@ stale are left out here too, with the same warning.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections import defaultdict
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 from gsd_bench.display import fmt, fmt_pm
+from gsd_bench.leaderboard.render import _commits
 from gsd_bench.leaderboard.tables import Column, load_records, main_columns
 from gsd_bench.records import RunRecord
 from gsd_bench.statistics import bootstrap_ci, improvement_ci, mean_se, verdict
@@ -42,15 +44,15 @@ class MetricComparison:
     reference: tuple[float, ...]
     rerun: tuple[float, ...]
 
-    @property
+    @functools.cached_property  # each bootstrap once per page (5000 resamples)
     def reference_ci(self) -> tuple[float, float] | None:
         return bootstrap_ci(self.reference)
 
-    @property
+    @functools.cached_property  # each bootstrap once per page (5000 resamples)
     def rerun_ci(self) -> tuple[float, float] | None:
         return bootstrap_ci(self.rerun)
 
-    @property
+    @functools.cached_property  # each bootstrap once per page (5000 resamples)
     def overlap(self) -> bool | None:
         """Whether the two 95 % intervals of the mean share a point (None: a side has < 2 seeds)."""
         a, b = self.reference_ci, self.rerun_ci
@@ -58,7 +60,7 @@ class MetricComparison:
             return None
         return a[0] <= b[1] and b[0] <= a[1]
 
-    @property
+    @functools.cached_property  # each bootstrap once per page (5000 resamples)
     def improvement(self) -> tuple[float, float, float] | None:
         """P(re-run better than reference) with its 95 % interval, in the column's direction."""
         return improvement_ci(self.rerun, self.reference, lower_is_better=self.column.lower_is_better)
@@ -74,6 +76,8 @@ class RowComparison:
     identical: int
     """Seeds whose headline numbers are equal on both sides."""
     metrics: tuple[MetricComparison, ...]
+    pairs: tuple[tuple[RunRecord, RunRecord], ...]
+    """(reference, re-run) record of each seed."""
 
 
 def _job(rec: RunRecord) -> tuple:
@@ -117,13 +121,12 @@ def compare_records(reference: list[RunRecord], rerun: list[RunRecord], *,
             metrics.append(MetricComparison(col, tuple(float(x) for x, _ in values if x is not None),
                                             tuple(float(y) for _, y in values if y is not None)))
         out.append(RowComparison(domain, split, budget, pairs[0][0].label, tuple(k[-1] for k in keys),
-                                 sum(equal), tuple(metrics)))
+                                 sum(equal), tuple(metrics), tuple(pairs)))
     return out
 
 
 def _provenance(records: list[RunRecord]) -> str:
     """Commits, CPU kinds and how the records were trained (single runs or populations)."""
-    commits = sorted({r.git_commit[:7] for r in records if r.git_commit})
     cpus: dict[str, int] = defaultdict(int)
     trained: dict[str, int] = defaultdict(int)
     for r in records:
@@ -135,7 +138,7 @@ def _provenance(records: list[RunRecord]) -> str:
 
     def counts(d: dict[str, int]) -> str:
         return ", ".join(f"{k}: {v}" for k, v in sorted(d.items()))
-    return (f"{len(records)} records; commits {', '.join(commits) or 'not recorded'}; CPU {counts(cpus)}; "
+    return (f"{len(records)} records; commits {_commits(records)}; CPU {counts(cpus)}; "
             f"trained as {counts(trained)}")
 
 
@@ -143,9 +146,10 @@ def _interval(ci: tuple[float, float] | None, places: int | None) -> str:
     return "" if ci is None else f" [{fmt(ci[0], places)}, {fmt(ci[1], places)}]"
 
 
-def render_comparison(rows: list[RowComparison], reference_label: str, rerun_label: str, out_label: str,
-                      reference: list[RunRecord], rerun: list[RunRecord]) -> str:
+def render_comparison(rows: list[RowComparison], reference_label: str, rerun_label: str, out_label: str) -> str:
     """The Markdown page: what each side is, the summary, then one table per (domain, split, tier)."""
+    reference = [a for row in rows for a, _ in row.pairs]
+    rerun = [b for row in rows for _, b in row.pairs]
     compared = [m for row in rows for m in row.metrics]
     flagged = [(row, m) for row in rows for m in row.metrics if verdict(m.improvement) in ("better", "worse")]
     apart = [(row, m) for row in rows for m in row.metrics if m.overlap is False]
@@ -210,9 +214,6 @@ def write_comparison(reference_dir: Path, rerun_dir: Path, out: Path, *, include
     if not rows:
         raise FileNotFoundError(f"{reference_dir} and {rerun_dir} have no job in common (same method, domain, split, "
                                 f"budget, overrides and seed); re-run the reference's jobs into {rerun_dir} first")
-    matched = {_job(r) for r in sides[0]} & {_job(r) for r in sides[1]}
-    used = [[r for r in records if _job(r) in matched] for records in sides]
-    text = render_comparison(rows, Path(reference_dir).as_posix(), Path(rerun_dir).as_posix(), Path(out).as_posix(),
-                             *used)
+    text = render_comparison(rows, Path(reference_dir).as_posix(), Path(rerun_dir).as_posix(), Path(out).as_posix())
     atomic_write_bytes(Path(out), text.encode())
     return Path(out)

@@ -10,7 +10,8 @@ Env steps/s (uniform random actions; one step = 20 MuJoCo substeps) of
       physical limit of this machine for a closed-loop policy);
   ours ``FetchPickPlaceEnv`` on all threads, and on one thread (what the thread pool buys).
 Measurements are interleaved (a, b, ours, ours-1 per repeat) and the median is reported, so that
-load from other processes hits all alike. Targets (issue 14): ours ≥ 1.5× (a), ≥ 0.8× (b).
+load from other processes hits all alike; the ratios are also given paired within each repeat
+(median [min, max]). Targets (issue 14): ours ≥ 1.5× (a), ≥ 0.8× (b).
 The GSD training loop's own rate and the paper budget's projection come from
 ``scripts/bench_gsd_loop.py --domain fetchpickplace``; this script prints the env-only floor.
 """
@@ -136,6 +137,12 @@ def main() -> None:
               f"ours {ours:7,.0f}/s (1 thread {ours1:7,.0f}/s) | ours/a {ours / a:.2f}× (target ≥ 1.5) | "
               f"ours/b {ours / b:.2f}× (target ≥ 0.8) | paper budget 1e7 steps, env only: "
               f"{PAPER_STEPS / ours / 3600:.1f} h")
+        # The same ratios paired within each repeat (measured seconds apart, so that load which
+        # drifts between repeats cancels): median [min, max] over the repeats.
+        for ref, target in (("a", 1.5), ("b", 0.8)):
+            ratios = sorted(o / r for o, r in zip(runs["ours"], runs[ref]))
+            print(f"           ours/{ref} paired per repeat: {statistics.median(ratios):.2f}× "
+                  f"[{ratios[0]:.2f}, {ratios[-1]:.2f}] over {len(ratios)} repeats (target ≥ {target})")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 

@@ -766,3 +766,48 @@ def test_auto_population_sweep_writes_the_single_runs_records(tmp_path, capsys):
         rel = f"pointmaze/extrapolation/ig/seed{seed}.json"
         a, b = (json.loads((tmp_path / d / rel).read_text()) for d in ("p", "s"))
         assert all(a[k] == b[k] for k in ("recovery_error", "normalized_return", "diagnostics"))
+
+
+def test_off_the_cpu_a_population_fits_under_deterministic_kernels_and_the_callers_settings_come_back():
+    # CUDA adds floats with atomics in no fixed order unless torch's deterministic mode is on, and
+    # TF32 products round unlike float32; the population sets both while it fits, off the CPU only
+    # (the mode swaps CPU kernels too, which would move CPU records), and restores them after
+    from gsd_bench.methods.population.determinism import deterministic_kernels
+
+    before = (torch.are_deterministic_algorithms_enabled(), torch.get_float32_matmul_precision())
+    torch.set_float32_matmul_precision("medium")
+    try:
+        with deterministic_kernels(torch.device("cpu")):
+            assert not torch.are_deterministic_algorithms_enabled()
+            assert torch.get_float32_matmul_precision() == "medium"
+        with pytest.raises(Interrupt):
+            with deterministic_kernels(torch.device("cuda")):  # sets flags only: no CUDA needed
+                assert torch.are_deterministic_algorithms_enabled()
+                assert torch.is_deterministic_algorithms_warn_only_enabled()
+                assert torch.get_float32_matmul_precision() == "highest"
+                raise Interrupt
+        assert not torch.are_deterministic_algorithms_enabled()
+        assert torch.get_float32_matmul_precision() == "medium"
+    finally:
+        torch.use_deterministic_algorithms(before[0])
+        torch.set_float32_matmul_precision(before[1])
+
+
+def test_the_population_fit_runs_inside_the_deterministic_kernels_of_its_device(monkeypatch):
+    import contextlib
+
+    import gsd_bench.methods.population.loop as loop
+
+    seen = []
+
+    @contextlib.contextmanager
+    def spy(device):
+        seen.append(device)
+        yield
+
+    monkeypatch.setattr(loop, "deterministic_kernels", spy)
+    monkeypatch.setattr(loop.PopulationOnline, "_fit", lambda self, task, demos, budget: None)
+    members = [make_method("gsd")]
+    population = population_class(members[0])(members, [0], device="cpu")
+    population.fit(None, [], budget=None)
+    assert seen == [torch.device("cpu")]

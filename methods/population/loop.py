@@ -45,6 +45,7 @@ from gsd_bench.methods.persistence import TRAIN_STATE, saved_iteration
 from gsd_bench.methods.population.elementwise import softplus
 from gsd_bench.methods.population.ensemble import Ensemble, ensemble_of
 from gsd_bench.methods.population.envs import MemberEnvs
+from gsd_bench.methods.population.determinism import deterministic_kernels
 from gsd_bench.methods.population.memory import retain_freed_memory
 from gsd_bench.methods.population.objectives import (PPOValues, bc_warmstart, column, gae, infer_demo_latents,
                                                      ppo_update, take)
@@ -177,7 +178,8 @@ class PopulationOnline:
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # as OnlineImitation.fit: the learner is small
         try:
-            self._fit(task, demos, budget)
+            with deterministic_kernels(self.device):
+                self._fit(task, demos, budget)
         finally:
             torch.set_num_threads(threads)
 

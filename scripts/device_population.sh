@@ -40,13 +40,20 @@ if [ "$DEVICE" != cpu ]; then
 fi
 
 echo "== 1. correctness on $DEVICE"
-sweep() { $PY -m gsd_bench.cli sweep --methods gsd --domains pointmaze --splits extrapolation --budget smoke \
-          --device "$DEVICE" --workers 1 --no-progress --out "$@"; }
-sweep "$OUT/a" --seeds 0-2 --population 3 > "$OUT/sweep_a.log"
-sweep "$OUT/a" --seeds 0-2 --population 3 > "$OUT/sweep_a_again.log"   # all three found done, nothing retrained
-sweep "$OUT/b" --seeds 0-2 --population 3 > "$OUT/sweep_b.log"
-sweep "$OUT/c" --seeds 0 --population 1 > "$OUT/sweep_c.log"           # a lone job trains on the device too
+# sweep LOG FOLDER ARGS...: stdout and stderr into LOG (its tail shown if the sweep fails)
+sweep() {
+    local log=$1 folder=$2; shift 2
+    $PY -m gsd_bench.cli sweep --methods gsd --domains pointmaze --splits extrapolation --budget smoke \
+        --device "$DEVICE" --workers 1 --no-progress --out "$folder" "$@" > "$log" 2>&1 || { tail -n 40 "$log"; return 1; }
+}
+sweep "$OUT/sweep_a.log" "$OUT/a" --seeds 0-2 --population 3
+sweep "$OUT/sweep_a_again.log" "$OUT/a" --seeds 0-2 --population 3   # all three found done, nothing retrained
+sweep "$OUT/sweep_b.log" "$OUT/b" --seeds 0-2 --population 3
+sweep "$OUT/sweep_c.log" "$OUT/c" --seeds 0 --population 1           # a lone job trains on the device too
 tail -n 2 "$OUT/sweep_a.log" "$OUT/sweep_a_again.log"
+# the population fits under torch's deterministic algorithms, warn-only: a kernel without a
+# deterministic version on this device names itself here (the rerun check below then tells the cost)
+grep -h "deterministic" "$OUT"/sweep_?.log | sort | uniq -c || echo "no kernel warned that it is not deterministic"
 $PY - "$OUT" "$DEVICE" <<'EOF'
 import json, pathlib, sys
 out, device = pathlib.Path(sys.argv[1]), sys.argv[2]

@@ -811,3 +811,43 @@ def test_the_population_fit_runs_inside_the_deterministic_kernels_of_its_device(
     population = population_class(members[0])(members, [0], device="cpu")
     population.fit(None, [], budget=None)
     assert seen == [torch.device("cpu")]
+
+
+def test_off_the_cpu_a_rollout_draws_each_members_noise_at_once_from_its_own_stream():
+    # one (T, N, d) draw per member per rollout (P generator calls, not P per step): member k's
+    # actions are its mean plus its std times the k-th stream's draw, and reseeding member 0
+    # leaves member 1's actions as they were
+    from gsd_bench.methods.population.rollout import MemberRollout, collect_rollout
+
+    T, P, N, obs_dim, act_dim = 4, 2, 3, 2, 2
+
+    class Env:
+        def reset(self, seeds):
+            return np.zeros((P * N, obs_dim))
+
+        def step(self, actions):
+            return np.tile(actions[:, :1], (1, obs_dim))
+
+    class Policy:
+        log_std = torch.tensor([[0.0, 0.5], [-0.5, 0.2]])
+
+        def mean(self, x):
+            return x[..., :act_dim] * 0.5
+
+    def rollout(seeds):
+        buf = MemberRollout.empty(T, P, N, obs_dim, act_dim, 0, torch.device("cpu"))
+        rng = MemberRandom(seeds)
+        collect_rollout(Env(), Policy(), buf, seeds=[0] * P, shift=torch.zeros(obs_dim), scale=torch.ones(obs_dim),
+                        low=torch.full((act_dim,), -9.0), high=torch.full((act_dim,), 9.0), rng=rng, clip=None,
+                        noise_at_once=True)
+        return buf
+
+    buf = rollout([5, 6])
+    std = torch.exp(Policy.log_std)
+    for k, seed in enumerate([5, 6]):
+        noise = torch.randn(T, N, act_dim, generator=torch.Generator().manual_seed(seed))
+        for t in range(T):
+            expected = Policy().mean(buf.obs[t, k]) + std[k] * noise[t]
+            assert torch.equal(buf.raw[t, k], expected), (k, t)
+    assert torch.equal(rollout([7, 6]).raw[:, 1], buf.raw[:, 1])
+    assert not torch.equal(rollout([7, 6]).raw[:, 0], buf.raw[:, 0])

@@ -299,7 +299,7 @@ class PopulationOnline:
         # --- rollout (line 3)
         buf.z.copy_(self.rng.randn(buf.num_envs, cfg.latent_dim))
         collect_rollout(env, policy, buf, seeds=env_seeds, shift=self.shift, scale=self.scale, low=self.low,
-                        high=self.high, rng=self.rng, clip=self.obs_clip)
+                        high=self.high, rng=self.rng, clip=self.obs_clip, noise_at_once=self.device.type != "cpu")
         batch = self._policy_batch(buf, progress)
         # --- the two hooks (lines 4–7)
         metrics = self.update_discriminator(batch)

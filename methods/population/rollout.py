@@ -68,8 +68,14 @@ class MemberBatch:
 @torch.no_grad()
 def collect_rollout(env: MemberEnvs, policy, buf: MemberRollout, *, seeds: Sequence[int], shift: torch.Tensor,
                     scale: torch.Tensor, low: torch.Tensor, high: torch.Tensor, rng: MemberRandom,
-                    clip: float | None) -> None:
-    """``ppo.collect_rollout`` for every member at once (one policy forward per step)."""
+                    clip: float | None, noise_at_once: bool = False) -> None:
+    """``ppo.collect_rollout`` for every member at once (one policy forward per step).
+
+    ``noise_at_once``: draw each member's action noise for the whole horizon in one call (P
+    generator calls per rollout instead of P per step, for a device where each call is a kernel
+    launch). Each member's noise still comes from its own stream, but a stream cut into T draws
+    of (N, d) is not the same numbers as one draw of (T, N, d) (CPU: only some sizes agree), so
+    the CPU keeps the single run's per-step draws."""
     P, N = buf.members, buf.num_envs
     device = buf.obs.device
 
@@ -79,9 +85,10 @@ def collect_rollout(env: MemberEnvs, policy, buf: MemberRollout, *, seeds: Seque
     buf.obs[0] = observe(env.reset(seeds))
     std = torch.exp(policy.log_std).unsqueeze(1)
     act_dim = buf.raw.shape[-1]
+    noise = rng.randn(buf.horizon, N, act_dim) if noise_at_once else None  # (P, T, N, act_dim)
     for t in range(buf.horizon):
         mean = policy.mean(torch.cat([buf.obs[t], buf.z], dim=-1))
-        raw = mean + std * rng.randn(N, act_dim)
+        raw = mean + std * (noise[:, t] if noise is not None else rng.randn(N, act_dim))
         act = torch.clamp(raw, low, high)
         buf.raw[t], buf.acts[t] = raw, act
         buf.obs[t + 1] = observe(env.step(act.reshape(P * N, act_dim).cpu().numpy()))

@@ -19,7 +19,8 @@ def deterministic_kernels(device: torch.device) -> Iterator[None]:
     deterministic CUDA version warns (naming itself) instead of stopping a long run; the device
     check (scripts/device_population.sh) re-runs a sweep into a fresh folder and compares.
     On the CPU nothing is changed, so CPU records keep their numbers: the deterministic mode
-    swaps some CPU kernels too (``index_put_`` with accumulate), which would move them."""
+    swaps some CPU kernels too (``index_put_`` with accumulate, the backward of indexing), which
+    could move them."""
     if device.type == "cpu":
         yield
         return

@@ -14,6 +14,7 @@ import cProfile
 import io
 import pstats
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -37,12 +38,12 @@ def main() -> None:
     task, train, budget, _ = bp._setup(args.domain, args.method, overrides, 3, "extrapolation")
     seeds = [0, 1, 2, 3, 4]
     train_side = bp._population if args.side == "population" else bp._singles
-    profile = cProfile.Profile()
+    profile = cProfile.Profile(time.process_time)  # CPU seconds: other processes' load left out
     profile.enable()
     total, loop, _ = train_side(args.method, overrides, seeds, task, train, budget)
     profile.disable()
-    print(f"{args.side}: {total:.2f} CPU-s in all, {loop:.2f} in iterations 2–3 (unprofiled figures "
-          "come from bench_population.py; the profiler roughly doubles them)")
+    print(f"{args.side}: {total:.2f} CPU-s in all, {loop:.2f} in iterations 2–3, under the profiler (it "
+          "charges every Python call, so it slows the single runs most; ratios: bench_population.py)")
     text = io.StringIO()
     pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(args.rows)
     print(text.getvalue())

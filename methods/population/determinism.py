@@ -14,7 +14,7 @@ def deterministic_kernels(device: torch.device) -> Iterator[None]:
     for the duration of the block, then the caller's settings back.
 
     Seeding alone does not make CUDA runs repeat: several kernels (``index_add_``, the backward of
-    indexing, ``cumsum``) add floats with atomics in no fixed order, and TF32 matrix products would
+    indexing and of ``gather``) add floats with atomics in no fixed order, and TF32 matrix products would
     round differently from the float32 the CPU computes. ``warn_only``: a kernel with no
     deterministic CUDA version warns (naming itself) instead of stopping a long run; the device
     check (scripts/device_population.sh) re-runs a sweep into a fresh folder and compares.

@@ -849,5 +849,6 @@ def test_off_the_cpu_a_rollout_draws_each_members_noise_at_once_from_its_own_str
         for t in range(T):
             expected = Policy().mean(buf.obs[t, k]) + std[k] * noise[t]
             assert torch.equal(buf.raw[t, k], expected), (k, t)
-    assert torch.equal(rollout([7, 6]).raw[:, 1], buf.raw[:, 1])
-    assert not torch.equal(rollout([7, 6]).raw[:, 0], buf.raw[:, 0])
+    reseeded = rollout([7, 6])
+    assert torch.equal(reseeded.raw[:, 1], buf.raw[:, 1])
+    assert not torch.equal(reseeded.raw[:, 0], buf.raw[:, 0])

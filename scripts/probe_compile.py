@@ -1,7 +1,8 @@
 """Would ``torch.compile`` lift the population's CPU ratio? One PPO minibatch update (clipped
 surrogate + value loss, backward, Adam) of HalfCheetah's preset networks — policy and value MLPs
 (19 → 100 → 100 → 6 / 1, tanh), 256 rows — timed in CPU seconds four ways: 5 single runs
-(``nn.Linear``, one fused AdamW each, as ``methods.blocks.adam``) and one 5-member population (stacked weights, ``baddbmm``, one AdamW over the stacked tensors),
+(``blocks.mlp``, one fused AdamW each, as ``methods.blocks.adam``) and one 5-member population
+(``EnsembleMLP``, one ``baddbmm`` a layer, one AdamW over the stacked tensors),
 each eager and with the loss compiled (inductor; forward and backward). Rounds alternate the four,
 so load that drifts between rounds falls on all of them; ratios are paired within a round. Freed
 memory is retained on both sides, as in ``bench_population.py``.
@@ -22,6 +23,8 @@ import time
 import torch
 from torch import nn
 
+from gsd_bench.methods.blocks import mlp
+from gsd_bench.methods.population.ensemble import EnsembleMLP
 from gsd_bench.methods.population.memory import retain_freed_memory
 
 OBS, ACT, HIDDEN, ROWS, MEMBERS = 19, 6, 100, 256, 5
@@ -35,46 +38,24 @@ def ppo_loss(mu, v, log_std, act, old_logp, adv, ret):
     return (surrogate + 0.5 * ((v - ret) ** 2).mean(-1)).sum()
 
 
-class Single(nn.Module):
-    def __init__(self):
+class Side(nn.Module):
+    """Policy mean and value networks of 5 seeds: 5 ``Side(None)`` single runs (``blocks.mlp``, as
+    the single runs build them) or one ``Side(members)`` population (``EnsembleMLP`` over those
+    MLPs with ``exact=False``: one ``baddbmm`` per layer)."""
+
+    def __init__(self, members: int | None):
         super().__init__()
-        self.pi = nn.Sequential(nn.Linear(OBS, HIDDEN), nn.Tanh(), nn.Linear(HIDDEN, HIDDEN), nn.Tanh(),
-                                nn.Linear(HIDDEN, ACT))
-        self.v = nn.Sequential(nn.Linear(OBS, HIDDEN), nn.Tanh(), nn.Linear(HIDDEN, HIDDEN), nn.Tanh(),
-                               nn.Linear(HIDDEN, 1))
-        self.log_std = nn.Parameter(torch.zeros(ACT))
+        nets = [(mlp(OBS, [HIDDEN, HIDDEN], ACT), mlp(OBS, [HIDDEN, HIDDEN], 1)) for _ in range(members or 1)]
+        if members is None:
+            self.pi, self.v = nets[0]
+            self.log_std = nn.Parameter(torch.zeros(ACT))
+        else:
+            self.pi = EnsembleMLP([n[0] for n in nets], exact=False)
+            self.v = EnsembleMLP([n[1] for n in nets], exact=False)
+            self.log_std = nn.Parameter(torch.zeros(members, 1, ACT))
 
     def forward(self, obs, act, old_logp, adv, ret):
         return ppo_loss(self.pi(obs), self.v(obs).squeeze(-1), self.log_std, act, old_logp, adv, ret)
-
-
-class Population(nn.Module):
-    def __init__(self, members: int):
-        super().__init__()
-        sizes = [(OBS, HIDDEN), (HIDDEN, HIDDEN)]
-        self.pi = nn.ParameterList(self._layers(members, sizes + [(HIDDEN, ACT)]))
-        self.v = nn.ParameterList(self._layers(members, sizes + [(HIDDEN, 1)]))
-        self.log_std = nn.Parameter(torch.zeros(members, 1, ACT))
-
-    @staticmethod
-    def _layers(members, sizes):
-        out = []
-        for fan_in, fan_out in sizes:
-            out += [nn.Parameter(torch.randn(members, fan_in, fan_out) / fan_in ** 0.5),
-                    nn.Parameter(torch.zeros(members, 1, fan_out))]
-        return out
-
-    @staticmethod
-    def _mlp(params, x):
-        for k in range(0, len(params), 2):
-            x = torch.baddbmm(params[k + 1], x, params[k])
-            if k + 2 < len(params):
-                x = torch.tanh(x)
-        return x
-
-    def forward(self, obs, act, old_logp, adv, ret):
-        return ppo_loss(self._mlp(self.pi, obs), self._mlp(self.v, obs).squeeze(-1), self.log_std, act,
-                        old_logp, adv, ret)
 
 
 def batch(*lead):
@@ -85,7 +66,7 @@ def batch(*lead):
 def side(compiled: bool, population: bool):
     """A closure doing one update of 5 seeds' worth, and its warm-up cost is paid here."""
     torch.manual_seed(0)
-    models = [Population(MEMBERS)] if population else [Single() for _ in range(MEMBERS)]
+    models = [Side(MEMBERS)] if population else [Side(None) for _ in range(MEMBERS)]
     opts = [torch.optim.AdamW(m.parameters(), lr=3e-4, weight_decay=0.0, fused=True) for m in models]
     losses = [torch.compile(m, dynamic=False) if compiled else m for m in models]
     data = [batch(MEMBERS)] if population else [batch() for _ in models]

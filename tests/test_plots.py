@@ -142,6 +142,51 @@ def test_latent_plot(toy_checkpoints, tmp_path):
     assert_real_png(plots.plot_latent(toy_checkpoints["LatentToy"], tmp_path / "latent.png", resolution=31))
 
 
+def test_latent_coverage_counts_cells_per_interval_and_weighs_them_by_the_prior():
+    from gsd_bench.plots.from_checkpoints import latent_coverage
+
+    # Given a 3 × 3 map over factor range [0, 5) (intervals of width 1) with one white cell
+    axis = np.array([-1.0, 0.0, 1.0])
+    factors = np.array([[0.5, 1.5, 2.5], [4.5, 4.5, 9.0], [0.5, 0.5, 3.999]])  # [z1, z0]
+    failed = np.zeros((3, 3), dtype=bool)
+    failed[0, 0] = True  # the I1 cell at z = (−1, −1)
+    cov = latent_coverage(axis, factors, failed, factor_range=(0.0, 5.0), split="extrapolation")
+    # then each interval's grid share counts its successful cells, 9.0 is outside, I5 holds 4.5
+    assert cov.roles == ("test", "train", "test", "train", "test")
+    assert np.allclose(cov.grid_share, np.array([2, 1, 1, 1, 2]) / 9)
+    assert cov.failed[0] == pytest.approx(1 / 9) and cov.outside[0] == pytest.approx(1 / 9)
+    # and the prior share weighs the centre cell (z = 0, factor 4.5 in I5) most
+    w = np.exp(-0.5 * (axis[None, :] ** 2 + axis[:, None] ** 2))
+    w /= w.sum()
+    assert cov.prior_share[4] == pytest.approx(w[1, 0] + w[1, 1])
+    assert cov.outside[1] == pytest.approx(w[1, 2]) and cov.failed[1] == pytest.approx(w[0, 0])
+    assert sum(cov.grid_share) + cov.failed[0] + cov.outside[0] == pytest.approx(1.0)
+    assert sum(cov.prior_share) + cov.failed[1] + cov.outside[1] == pytest.approx(1.0)
+
+
+def test_latent_plot_via_cli_writes_the_map_and_its_coverage(toy_checkpoints, tmp_path, capsys):
+    import json
+
+    from gsd_bench.splits import intervals
+
+    # Given the toy: ω = tanh(z₀) on PointMaze (range [−1, 1]), standing still where z₁ > 2
+    assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["LatentToy"]), "--out", str(tmp_path),
+                 "--resolution", "13"]) == 0
+    (png,) = tmp_path.glob("latent-pointmaze-interpolation-*-seed0.png")
+    assert_real_png(png, min_kb=5)
+    cov = json.loads(png.with_name(png.stem + ".coverage.json").read_text())
+    assert "failed (white)" in capsys.readouterr().out
+    # then the white share is the rows above z₁ = 2 (the toy's still behaviours fail on return)
+    axis = np.linspace(-3, 3, 13)
+    assert cov["failed"][0] == pytest.approx(np.mean(axis > 2.0))
+    # and each interval holds the columns whose tanh(z₀) falls in it, over the rows that succeed
+    omega = np.tanh(axis)
+    for k, (lo, hi) in enumerate(intervals((-1.0, 1.0))):
+        cols = np.mean((omega >= lo) & ((omega < hi) if k < 4 else (omega <= hi)))
+        assert cov["grid_share"][k] == pytest.approx(cols * np.mean(axis <= 2.0), abs=1.5 / 169)
+    assert cov["roles"] == ["train", "test", "train", "test", "train"]
+
+
 def test_pointmaze_plot_via_cli(toy_checkpoints, tmp_path, capsys):
     ckpt = toy_checkpoints["LatentToy"]
     assert main(["plot", "pointmaze", "--checkpoint", str(ckpt), "--out", str(tmp_path), "--resolution", "25"]) == 0

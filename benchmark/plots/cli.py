@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gsd_bench.plots.from_checkpoints import plot_latent, plot_pointmaze
+from gsd_bench.plots.from_checkpoints import LatentCoverage, plot_latent, plot_pointmaze
 from gsd_bench.plots.from_records import plot_metrics, plot_recovery, plot_tradeoff
 from gsd_bench.plots.names import checkpoint_figure_stem
 from gsd_bench.records import RunRecord, load_paper, read_records
@@ -61,7 +61,8 @@ def add_parser(subparsers) -> None:
     s.add_argument("--y", default="success_rate", help="extra metric on the y axis (default: success_rate)")
     s.set_defaults(func=cmd_metrics)
 
-    for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6)"),
+    for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6), and the share of "
+                                   "its cells in each factor interval (<figure>.coverage.json)"),
                         ("pointmaze", "paper Fig. 2: latent map and rolled-out paths coloured by latent")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--checkpoint", required=True, help="a …/seed<N>.ckpt folder of a latent method")
@@ -130,10 +131,14 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def cmd_latent(args: argparse.Namespace) -> int:
-    out = Path(args.out) / f"{checkpoint_figure_stem('latent', args.checkpoint)}.png"
-    path = plot_latent(Path(args.checkpoint), out,
-                       extent=args.extent, resolution=args.resolution, min_return=args.min_return, seed=args.seed)
-    print(f"wrote {path}")
+    import json
+
+    stem = Path(args.out) / checkpoint_figure_stem("latent", args.checkpoint)
+    coverage = stem.with_name(f"{stem.name}.coverage.json")
+    path = plot_latent(Path(args.checkpoint), stem.with_name(f"{stem.name}.png"), extent=args.extent,
+                       resolution=args.resolution, min_return=args.min_return, seed=args.seed, coverage_out=coverage)
+    print(LatentCoverage.from_dict(json.loads(coverage.read_text())).table())
+    print(f"wrote {path} and {coverage}")
     return 0
 
 

@@ -3,6 +3,7 @@ the protocol's evaluator: a latent method's latent map (paper Fig. 6) and PointM
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -70,7 +71,7 @@ def _draw_latent_map(fig, ax, model: LoadedModel, axis, factors, returns, min_re
     plt = pyplot()
     cmap = plt.get_cmap("viridis").with_extremes(bad="white")
     lo, hi = model.spec.factor_range
-    failed_mask = (success < 0.5) if success is not None else (returns < min_return)
+    failed_mask = _failed(returns, success, min_return)
     shown = np.ma.masked_where(failed_mask, factors)
     ext = (axis[0], axis[-1], axis[0], axis[-1])
     im = ax.imshow(shown, origin="lower", extent=ext, cmap=cmap, vmin=lo, vmax=hi, interpolation="nearest")
@@ -82,10 +83,91 @@ def _draw_latent_map(fig, ax, model: LoadedModel, axis, factors, returns, min_re
                  f"latent → factor; white: {why} ({float(np.mean(failed_mask)):.0%})", fontsize=9)
 
 
+def _failed(returns: np.ndarray, success: np.ndarray | None, min_return: float) -> np.ndarray:
+    """The white cells: most episodes fail the domain's ``succeeded``, or without one, return < ``min_return``."""
+    return (success < 0.5) if success is not None else (returns < min_return)
+
+
+@dataclass(frozen=True)
+class LatentCoverage:
+    """How a latent map's cells fall over the factor intervals: the paper's reading of Fig. 6
+    ("represents all regions well", "ignores the test region"), counted.
+
+    ``grid_share[i]`` is the fraction of the map's cells whose behaviour succeeds with its factor in
+    interval I(i+1); ``prior_share[i]`` weighs each cell by the N(0, I) density at its latent, so it
+    estimates how often a behaviour drawn from the prior lands there (which drives recovery error).
+    ``failed`` is the white share and ``outside`` the successes with a factor outside the domain's
+    range; with the five intervals each row sums to 1."""
+
+    intervals: tuple[tuple[float, float], ...]
+    roles: tuple[str, ...]  # "train" / "test", per interval, for the checkpoint's split
+    grid_share: tuple[float, ...]
+    prior_share: tuple[float, ...]
+    failed: tuple[float, float]  # (grid, prior)
+    outside: tuple[float, float]
+
+    def as_dict(self) -> dict:
+        return {"intervals": [list(iv) for iv in self.intervals], "roles": list(self.roles),
+                "grid_share": list(self.grid_share), "prior_share": list(self.prior_share),
+                "failed": list(self.failed), "outside": list(self.outside)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LatentCoverage":
+        return cls(intervals=tuple(tuple(iv) for iv in d["intervals"]), roles=tuple(d["roles"]),
+                   grid_share=tuple(d["grid_share"]), prior_share=tuple(d["prior_share"]),
+                   failed=tuple(d["failed"]), outside=tuple(d["outside"]))
+
+    def table(self) -> str:
+        rows = [f"{'cells':<24} {'grid':>6} {'prior':>6}"]
+        for k, ((lo, hi), role) in enumerate(zip(self.intervals, self.roles, strict=True)):
+            label = f"I{k + 1} [{lo:.3g}, {hi:.3g}) {role}"
+            rows.append(f"{label:<24} {self.grid_share[k]:>6.3f} {self.prior_share[k]:>6.3f}")
+        rows.append(f"{'outside the range':<24} {self.outside[0]:>6.3f} {self.outside[1]:>6.3f}")
+        rows.append(f"{'failed (white)':<24} {self.failed[0]:>6.3f} {self.failed[1]:>6.3f}")
+        return "\n".join(rows)
+
+
+def latent_coverage(axis: np.ndarray, factors: np.ndarray, failed: np.ndarray, *,
+                    factor_range: tuple[float, float], split: str) -> LatentCoverage:
+    """Count a latent map (``latent_grid``'s axis and [z1, z0] maps, and its white cells) over the
+    split's five factor intervals; intervals are [lo, hi), the last one closed."""
+    from gsd_bench.splits import check_split, intervals
+
+    train, _ = check_split(split)
+    iv = intervals(factor_range)
+    z0, z1 = np.meshgrid(axis, axis)
+    prior = np.exp(-0.5 * (z0 ** 2 + z1 ** 2))
+    prior = prior / prior.sum()
+    ok = ~np.asarray(failed, dtype=bool)
+    f = np.asarray(factors, dtype=np.float64)
+    grid, weighted = [], []
+    for k, (lo, hi) in enumerate(iv):
+        inside = ok & (f >= lo) & ((f < hi) if k < len(iv) - 1 else (f <= hi))
+        grid.append(float(np.mean(inside)))
+        weighted.append(float(prior[inside].sum()))
+    out = ok & ((f < iv[0, 0]) | (f > iv[-1, 1]) | ~np.isfinite(f))
+    return LatentCoverage(
+        intervals=tuple((float(lo), float(hi)) for lo, hi in iv),
+        roles=tuple("train" if k in train else "test" for k in range(len(iv))),
+        grid_share=tuple(grid), prior_share=tuple(weighted),
+        failed=(float(np.mean(~ok)), float(prior[~ok].sum())), outside=(float(np.mean(out)), float(prior[out].sum())))
+
+
 def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution: int = 51,
-                min_return: float = 0.5, seed: int = 0) -> Path:
+                min_return: float = 0.5, seed: int = 0, coverage_out: Path | None = None) -> Path:
+    """Draw the latent map to ``out``; with ``coverage_out``, also write its ``LatentCoverage`` there (JSON)."""
+    from gsd_bench.io import atomic_write_json
+
     model = load_checkpoint(checkpoint)
     axis, factors, returns, success = _latent_outcomes(model, extent=extent, resolution=resolution, seed=seed)
+    if coverage_out is not None:
+        cov = latent_coverage(axis, factors, _failed(returns, success, min_return),
+                              factor_range=model.spec.factor_range, split=model.job.split)
+        atomic_write_json(Path(coverage_out), {
+            "checkpoint": str(checkpoint), "domain": model.job.domain, "split": model.job.split,
+            "method": model.job.method, "seed": model.job.seed, "extent": extent, "resolution": resolution,
+            "rollout_seed": seed, "white_test": "succeeded" if success is not None else f"return < {min_return:g}",
+            **cov.as_dict()}, strict=True)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     _draw_latent_map(fig, ax, model, axis, factors, returns, min_return, success)

@@ -152,7 +152,7 @@ def test_latent_coverage_counts_cells_per_interval_and_weighs_them_by_the_prior(
     failed[0, 0] = True  # the I1 cell at z = (−1, −1)
     cov = latent_coverage(axis, factors, failed, factor_range=(0.0, 5.0), split="extrapolation")
     # then each interval's grid share counts its successful cells, 9.0 is outside, I5 holds 4.5
-    assert cov.roles == ("test", "train", "test", "train", "test")
+    assert cov.roles == ("test", "train", "unused", "train", "test")
     assert np.allclose(cov.grid_share, np.array([2, 1, 1, 1, 2]) / 9)
     assert cov.failed[0] == pytest.approx(1 / 9) and cov.outside[0] == pytest.approx(1 / 9)
     # and the prior share weighs the centre cell (z = 0, factor 4.5 in I5) most

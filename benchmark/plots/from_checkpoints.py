@@ -100,7 +100,7 @@ class LatentCoverage:
     range; with the five intervals each row sums to 1."""
 
     intervals: tuple[tuple[float, float], ...]
-    roles: tuple[str, ...]  # "train" / "test", per interval, for the checkpoint's split
+    roles: tuple[str, ...]  # "train" / "test" / "unused" (I3 in extrapolation), per interval, for the split
     grid_share: tuple[float, ...]
     prior_share: tuple[float, ...]
     failed: tuple[float, float]  # (grid, prior)
@@ -133,7 +133,7 @@ def latent_coverage(axis: np.ndarray, factors: np.ndarray, failed: np.ndarray, *
     split's five factor intervals; intervals are [lo, hi), the last one closed."""
     from gsd_bench.splits import check_split, intervals
 
-    train, _ = check_split(split)
+    train, test = check_split(split)
     iv = intervals(factor_range)
     z0, z1 = np.meshgrid(axis, axis)
     prior = np.exp(-0.5 * (z0 ** 2 + z1 ** 2))
@@ -148,7 +148,7 @@ def latent_coverage(axis: np.ndarray, factors: np.ndarray, failed: np.ndarray, *
     out = ok & ((f < iv[0, 0]) | (f > iv[-1, 1]) | ~np.isfinite(f))
     return LatentCoverage(
         intervals=tuple((float(lo), float(hi)) for lo, hi in iv),
-        roles=tuple("train" if k in train else "test" for k in range(len(iv))),
+        roles=tuple("train" if k in train else "test" if k in test else "unused" for k in range(len(iv))),
         grid_share=tuple(grid), prior_share=tuple(weighted),
         failed=(float(np.mean(~ok)), float(prior[~ok].sum())), outside=(float(np.mean(out)), float(prior[out].sum())))
 

@@ -185,6 +185,17 @@ def test_latent_plot_via_cli_writes_the_map_and_its_coverage(toy_checkpoints, tm
         cols = np.mean((omega >= lo) & ((omega < hi) if k < 4 else (omega <= hi)))
         assert cov["grid_share"][k] == pytest.approx(cols * np.mean(axis <= 2.0), abs=1.5 / 169)
     assert cov["roles"] == ["train", "test", "train", "test", "train"]
+    # and the seeds' summary script reads it back (a file of another kind is refused, exit 2)
+    import runpy
+
+    table = runpy.run_path(str(Path(__file__).parents[1] / "scripts" / "latent_coverage_table.py"))["main"]
+    capsys.readouterr()
+    assert table([str(png.with_name(png.stem + ".coverage.json"))]) == 0
+    printed = capsys.readouterr().out
+    assert "seeds [0]" in printed and f"white (failed)          {cov['failed'][1]:.3f}" in printed
+    (tmp_path / "other.json").write_text("{}")
+    assert table([str(tmp_path / "other.json")]) == 2
+    assert "not a coverage file" in capsys.readouterr().err
 
 
 def test_pointmaze_plot_via_cli(toy_checkpoints, tmp_path, capsys):

@@ -1,28 +1,37 @@
-"""Mean ± s.e. over seeds of the latent-map coverage files that ``gsd-bench plot latent`` writes.
+"""Mean ± s.e. over seeds of the latent-map coverage files that ``gsd-bench plot latent`` writes,
+and which method's maps fail less or balance the test intervals better.
 
     python scripts/latent_coverage_table.py leaderboards/figures/latent-fetchpickplace-extrapolation-*.coverage.json
 
-One row per (domain, split, method): the white share of the map, the prior-weighted share of each
-interval (what fraction of behaviours drawn from the prior succeed there) and the smallest test
-interval's share over the largest one's, seed by seed (1 = the test regions are represented
-equally, 0 = one is ignored; the paper's reading of its Fig. 6).
+One block per (domain, split, method), all shares weighted by the prior (what fraction of the
+behaviours drawn from N(0, I) succeed in that interval): the white share, each interval's share,
+and the test balance, the smallest test interval's share over the largest one's, seed by seed
+(1 = the test regions are represented equally, 0 = one is ignored: the paper's reading of its
+Fig. 6). Then, per pair of methods of one domain and split, the probability of improvement
+(as the leaderboards' matrices: a random seed of the first against a random seed of the second)
+for a lower white share and a higher test balance, with its 95 % bootstrap interval.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from collections import defaultdict
 from pathlib import Path
 
-import numpy as np
+from gsd_bench.statistics import improvement_ci, mean_se, verdict
 
 
-def _mean_se(x: list[float]) -> str:
-    a = np.asarray(x, dtype=np.float64)
-    se = a.std(ddof=1) / np.sqrt(len(a)) if len(a) > 1 else float("nan")
-    return f"{a.mean():.3f} ± {se:.3f}"
+def _cell(values: list[float]) -> str:
+    m, se, _ = mean_se(values)
+    return f"{m:.3f} ± {se:.3f}" if se is not None else f"{m:.3f}"
+
+
+def _balance(d: dict) -> float:
+    test = [d["prior_share"][k] for k, role in enumerate(d["roles"]) if role == "test"]
+    return min(test) / max(max(test), 1e-12)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,20 +43,26 @@ def main(argv: list[str] | None = None) -> int:
         try:
             d = json.loads(Path(f).read_text())
             groups[(d["domain"], d["split"], d["method"])].append(d)
-        except (OSError, ValueError, KeyError) as exc:
-            print(f"error: {f} is not a coverage file from `gsd-bench plot latent`: {exc}", file=sys.stderr)
+            _balance(d)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"error: {f} is not a coverage file from `gsd-bench plot latent`: {exc!r}", file=sys.stderr)
             return 2
     for (domain, split, method), runs in sorted(groups.items()):
-        roles = runs[0]["roles"]
-        test = [k for k, r in enumerate(roles) if r == "test"]
-        seeds = sorted(int(d["seed"]) for d in runs)
-        print(f"{domain}/{split} {method}, seeds {seeds} (prior-weighted shares)")
-        print(f"  white (failed)          {_mean_se([d['failed'][1] for d in runs])}")
-        for k, role in enumerate(roles):
-            print(f"  I{k + 1} {role:<6}               {_mean_se([d['prior_share'][k] for d in runs])}")
-        balance = [min(d["prior_share"][k] for k in test) / max(max(d["prior_share"][k] for k in test), 1e-12)
-                   for d in runs]
-        print(f"  test balance (min/max)  {_mean_se(balance)}  per seed {', '.join(f'{b:.2f}' for b in balance)}")
+        runs.sort(key=lambda d: int(d["seed"]))
+        print(f"{domain}/{split} {method}, seeds {[int(d['seed']) for d in runs]} (prior-weighted shares)")
+        print(f"  white (failed)          {_cell([d['failed'][1] for d in runs])}")
+        for k, role in enumerate(runs[0]["roles"]):
+            print(f"  I{k + 1} {role:<6}               {_cell([d['prior_share'][k] for d in runs])}")
+        balance = [_balance(d) for d in runs]
+        print(f"  test balance (min/max)  {_cell(balance)}  per seed {', '.join(f'{b:.2f}' for b in balance)}")
+    for (a, ra), (b, rb) in itertools.combinations(sorted(groups.items()), 2):
+        if a[:2] != b[:2]:
+            continue
+        for what, value, lower in (("lower white share", lambda d: d["failed"][1], True),
+                                   ("higher test balance", _balance, False)):
+            ci = improvement_ci([value(d) for d in ra], [value(d) for d in rb], lower_is_better=lower)
+            shown = "–" if ci is None else f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}] {verdict(ci)}"
+            print(f"P({a[2]} has a {what} than {b[2]}) = {shown}")
     return 0
 
 

@@ -26,8 +26,8 @@ from typing import Any, Sequence
 from gsd_bench import demos as demos_mod
 from gsd_bench.api import ResumeError, RunContext, planned_config
 from gsd_bench.plugins import make_method
-from gsd_bench.runner import (ConfigError, JobSpec, apply_overrides, check_writable, make_task, record_trained,
-                              validate)
+from gsd_bench.runner import (ConfigError, JobSpec, apply_overrides, check_writable, git_commit, make_task,
+                              record_trained, validate)
 
 DEVICES = ("cpu", "cuda")
 
@@ -179,6 +179,7 @@ def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resum
     task = make_task(spec, jobs[0].split, val_demos)
     for m, j, o in zip(members, jobs, outs):
         m.set_context(RunContext(checkpoint_dir=j.checkpoint_dir(o), resume=resume, progress=False))
+    started = git_commit()  # as runner.run: the commit that trains, not the one at the end
     t0 = time.perf_counter()
     try:
         population = cls(members, [j.seed for j in jobs], device=device, state_path=state_path(jobs[0], outs[0]),
@@ -194,7 +195,8 @@ def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resum
                       "population": {"size": len(jobs), "index": k, "job_keys": job_keys,
                                      "exact": bool(population.exact), "fit_time_s": fit_time}}
         command = list(commands[k]) if commands is not None else list(sys.argv)
-        records.append(record_trained(j, o, m, fit_time=fit_time, command=command, extra=provenance))
+        records.append(record_trained(j, o, m, fit_time=fit_time, command=command, extra=provenance,
+                                      started_commit=started))
     return records
 
 

@@ -223,6 +223,7 @@ def run(
     set_context = getattr(method, "set_context", None)
     if callable(set_context):
         set_context(RunContext(checkpoint_dir=ckpt, resume=resume, tensorboard_dir=tensorboard_dir, progress=progress))
+    started = git_commit()  # the code that trains: a commit made during the run must not be credited
     t0 = time.perf_counter()
     try:
         method.fit(task, train_demos, budget=budget, seed=job.seed)
@@ -231,7 +232,7 @@ def run(
                            f"was written") from exc
     fit_time = time.perf_counter() - t0
     saved = _save_model(method, job, ckpt)
-    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command)
+    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, started_commit=started)
 
 
 def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
@@ -245,13 +246,15 @@ def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
 
 
 def record_trained(job: JobSpec, out: Path, method: Any, *, fit_time: float, command: list[str] | None = None,
-                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                   extra: dict[str, Any] | None = None, started_commit: str | None = None) -> dict[str, Any]:
     """Save, evaluate and record a method already trained for ``job`` — what ``run`` does after
     ``fit`` — e.g. one member of a population (``gsd_bench.population``). ``extra``: keys added to
-    the record (never replacing a standard one), such as the population's provenance."""
+    the record (never replacing a standard one), such as the population's provenance;
+    ``started_commit``: ``git_commit()`` as training began (default: read now)."""
     spec, budget = validate(job)
     saved = _save_model(method, job, job.checkpoint_dir(out))
-    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, extra=extra)
+    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, extra=extra,
+                            started_commit=started_commit)
 
 
 @dataclass(frozen=True)
@@ -373,11 +376,19 @@ def _score(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any) -> tuple
     return evaluation, time.perf_counter() - t0
 
 
-def _made_by(command: list[str] | None) -> dict[str, Any]:
-    """Who made a record or a re-score: versions, commit, command line, host, time."""
+def _made_by(command: list[str] | None, started_commit: str | None = None) -> dict[str, Any]:
+    """Who made a record or a re-score: versions, commit, command line, host, time.
+
+    ``git_commit`` is ``started_commit`` when given: the source as training began, which is what
+    made the numbers. If the source was committed or edited while the run went on, the record
+    also says ``git_commit_at_end``."""
+    now = git_commit()
+    commit = now if started_commit is None else started_commit
+    changed = {} if now == commit else {"git_commit_at_end": now}
     return {
         "versions": versions(),
-        "git_commit": git_commit(),
+        "git_commit": commit,
+        **changed,
         "command": command if command is not None else list(sys.argv),
         "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": dict(cpu_kind())},
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -385,7 +396,8 @@ def _made_by(command: list[str] | None) -> dict[str, Any]:
 
 
 def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
-                     rescore_of: str | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                     rescore_of: str | None = None, extra: dict[str, Any] | None = None,
+                     started_commit: str | None = None) -> dict[str, Any]:
     evaluation, eval_time = _score(job, spec, budget, method)
     record = {
         "schema_version": SCHEMA_VERSION,
@@ -405,7 +417,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "config": method_config(method),
         "diagnostics": method_diagnostics(method),
         "checkpoint": str(job.checkpoint_dir(out).relative_to(job.root(out))) if saved else None,
-        **_made_by(command),
+        **_made_by(command, started_commit),
     }
     if rescore_of is not None:
         record["rescore_of"] = rescore_of

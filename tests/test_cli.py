@@ -47,6 +47,31 @@ def test_evaluate_bc_writes_a_complete_record(tmp_path, capsys):
     assert "conflicts with the checkpoint" in capsys.readouterr().err
 
 
+def test_a_record_credits_the_commit_that_trained_it_not_one_made_during_the_run(tmp_path, monkeypatch):
+    from gsd_bench import population, runner
+
+    # Given a source tree committed to while a run trains (git_commit reads "trained" first, then "later")
+    reads = iter(["trained", "later"] * 4)
+    monkeypatch.setattr(runner, "git_commit", lambda: next(reads))
+    monkeypatch.setattr(population, "git_commit", runner.git_commit)
+    assert main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]) == 0
+    # then the record names the commit its training started from, and says the source moved on
+    rec = _record(tmp_path, "bc")
+    assert rec["git_commit"] == "trained" and rec["git_commit_at_end"] == "later"
+    # and a population's members likewise (the commit read before the population's fit)
+    monkeypatch.setattr(population, "git_commit", lambda: "trained")
+    monkeypatch.setattr(runner, "git_commit", lambda: "later")
+    (member,) = population.run_population([runner.JobSpec(method="gsd", domain="pointmaze", split="interpolation",
+                                                           seed=0, budget="smoke")], tmp_path / "pop")
+    assert member["git_commit"] == "trained" and member["git_commit_at_end"] == "later"
+    # and a run whose source did not move says nothing more
+    monkeypatch.setattr(runner, "git_commit", lambda: "same")
+    assert main(["evaluate", "--method", "bc", "--seed", "1", "--budget", "smoke", "--out", str(tmp_path),
+                 "--no-progress"]) == 0
+    rec = _record(tmp_path, "bc", seed=1)
+    assert rec["git_commit"] == "same" and "git_commit_at_end" not in rec
+
+
 def test_replace_record_rescores_into_the_training_record_and_keeps_the_old_values(tmp_path, capsys, monkeypatch):
     assert main(["evaluate", "--method", "bc", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]) == 0
     path = tmp_path / "pointmaze/extrapolation/bc/seed0.json"

@@ -21,6 +21,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from gsd_bench.plots.from_checkpoints import LatentCoverage
 from gsd_bench.statistics import improvement_ci, mean_se, verdict
 
 
@@ -29,38 +30,33 @@ def _cell(values: list[float]) -> str:
     return f"{m:.3f} ± {se:.3f}" if se is not None else f"{m:.3f}"
 
 
-def _balance(d: dict) -> float:
-    test = [d["prior_share"][k] for k, role in enumerate(d["roles"]) if role == "test"]
-    return min(test) / max(max(test), 1e-12)
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("files", nargs="+", help="<figure>.coverage.json files")
     args = p.parse_args(argv)
-    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    groups: dict[tuple[str, str, str], list[tuple[int, LatentCoverage]]] = defaultdict(list)
     for f in args.files:
         try:
             d = json.loads(Path(f).read_text())
-            groups[(d["domain"], d["split"], d["method"])].append(d)
-            _balance(d)
+            groups[(d["domain"], d["split"], d["method"])].append((int(d["seed"]), LatentCoverage.from_dict(d)))
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"error: {f} is not a coverage file from `gsd-bench plot latent`: {exc!r}", file=sys.stderr)
             return 2
     for (domain, split, method), runs in sorted(groups.items()):
-        runs.sort(key=lambda d: int(d["seed"]))
-        print(f"{domain}/{split} {method}, seeds {[int(d['seed']) for d in runs]} (prior-weighted shares)")
-        print(f"  white (failed)          {_cell([d['failed'][1] for d in runs])}")
-        for k, role in enumerate(runs[0]["roles"]):
-            print(f"  I{k + 1} {role:<6}               {_cell([d['prior_share'][k] for d in runs])}")
-        balance = [_balance(d) for d in runs]
+        runs.sort(key=lambda run: run[0])
+        covs = [c for _, c in runs]
+        print(f"{domain}/{split} {method}, seeds {[seed for seed, _ in runs]} (prior-weighted shares)")
+        print(f"  white (failed)          {_cell([c.failed[1] for c in covs])}")
+        for k, role in enumerate(covs[0].roles):
+            print(f"  I{k + 1} {role:<6}               {_cell([c.prior_share[k] for c in covs])}")
+        balance = [c.test_balance for c in covs]
         print(f"  test balance (min/max)  {_cell(balance)}  per seed {', '.join(f'{b:.2f}' for b in balance)}")
     for (a, ra), (b, rb) in itertools.combinations(sorted(groups.items()), 2):
         if a[:2] != b[:2]:
             continue
-        for what, value, lower in (("lower white share", lambda d: d["failed"][1], True),
-                                   ("higher test balance", _balance, False)):
-            ci = improvement_ci([value(d) for d in ra], [value(d) for d in rb], lower_is_better=lower)
+        for what, value, lower in (("lower white share", lambda c: c.failed[1], True),
+                                   ("higher test balance", lambda c: c.test_balance, False)):
+            ci = improvement_ci([value(c) for _, c in ra], [value(c) for _, c in rb], lower_is_better=lower)
             shown = "–" if ci is None else f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}] {verdict(ci)}"
             print(f"P({a[2]} has a {what} than {b[2]}) = {shown}")
     return 0

@@ -39,9 +39,9 @@ from gsd_bench.records import as_records  # re-exported: callers validate record
 from gsd_bench.runner import load_checkpoint  # re-exported: callers load the model a latent figure draws
 
 __all__ = [
-    "CHECKPOINT_FIGURES", "COLOR_RADIUS", "FIG12_METHODS", "LatentCoverage", "LOG_AXIS_RATIO", "REFERENCE_GREYS", "add_parser",
-    "as_records", "checkpoint_figure_stem", "cmd_latent", "cmd_offline", "cmd_pointmaze", "cmd_recovery",
-    "cmd_tradeoff", "latent_colors", "latent_coverage", "latent_grid", "load_checkpoint", "parse_checkpoint_figure", "plot_latent",
-    "plot_metrics",
-    "plot_pointmaze", "plot_recovery", "plot_tradeoff",
+    "CHECKPOINT_FIGURES", "COLOR_RADIUS", "FIG12_METHODS", "LatentCoverage", "LOG_AXIS_RATIO",
+    "REFERENCE_GREYS", "add_parser", "as_records", "checkpoint_figure_stem", "cmd_latent", "cmd_offline",
+    "cmd_pointmaze", "cmd_recovery", "cmd_tradeoff", "latent_colors", "latent_coverage", "latent_grid",
+    "load_checkpoint", "parse_checkpoint_figure", "plot_latent", "plot_metrics", "plot_pointmaze",
+    "plot_recovery", "plot_tradeoff",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from gsd_bench.plots.from_checkpoints import LatentCoverage, plot_latent, plot_pointmaze
@@ -131,8 +132,6 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def cmd_latent(args: argparse.Namespace) -> int:
-    import json
-
     stem = Path(args.out) / checkpoint_figure_stem("latent", args.checkpoint)
     coverage = stem.with_name(f"{stem.name}.coverage.json")
     path = plot_latent(Path(args.checkpoint), stem.with_name(f"{stem.name}.png"), extent=args.extent,

@@ -3,7 +3,7 @@ the protocol's evaluator: a latent method's latent map (paper Fig. 6) and PointM
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -106,16 +106,19 @@ class LatentCoverage:
     failed: tuple[float, float]  # (grid, prior)
     outside: tuple[float, float]
 
-    def as_dict(self) -> dict:
-        return {"intervals": [list(iv) for iv in self.intervals], "roles": list(self.roles),
-                "grid_share": list(self.grid_share), "prior_share": list(self.prior_share),
-                "failed": list(self.failed), "outside": list(self.outside)}
-
     @classmethod
     def from_dict(cls, d: dict) -> "LatentCoverage":
-        return cls(intervals=tuple(tuple(iv) for iv in d["intervals"]), roles=tuple(d["roles"]),
-                   grid_share=tuple(d["grid_share"]), prior_share=tuple(d["prior_share"]),
-                   failed=tuple(d["failed"]), outside=tuple(d["outside"]))
+        """Back from its JSON (``dataclasses.asdict`` written, lists for tuples); ``KeyError`` /
+        ``TypeError`` for a file of another kind."""
+        return cls(**{f.name: tuple(tuple(v) if isinstance(v, list) else v for v in d[f.name])
+                      for f in fields(cls)})
+
+    @property
+    def test_balance(self) -> float:
+        """The smaller test interval's prior share over the larger one's: 1 = the test regions are
+        represented equally, 0 = one is ignored."""
+        test = [self.prior_share[k] for k, role in enumerate(self.roles) if role == "test"]
+        return min(test) / max(max(test), 1e-12)
 
     def table(self) -> str:
         rows = [f"{'cells':<24} {'grid':>6} {'prior':>6}"]
@@ -167,7 +170,7 @@ def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution:
             "checkpoint": str(checkpoint), "domain": model.job.domain, "split": model.job.split,
             "method": model.job.method, "seed": model.job.seed, "extent": extent, "resolution": resolution,
             "rollout_seed": seed, "white_test": "succeeded" if success is not None else f"return < {min_return:g}",
-            **cov.as_dict()}, strict=True)
+            **asdict(cov)}, strict=True)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     _draw_latent_map(fig, ax, model, axis, factors, returns, min_return, success)

@@ -6,8 +6,12 @@ is ``gsd_bench.methods`` (setuptools ``package-dir``), so that no generic top-le
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from gsd_bench import numerics as _numerics
+
+_numerics.apply()  # before anything loads NumPy or torch (gsd_bench.numerics)
+
+from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 if TYPE_CHECKING:
     from gsd_bench.records import RunRecord

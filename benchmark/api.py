@@ -13,10 +13,14 @@ and, optionally,
 - ``save(self, directory: Path) -> None`` / ``load(self, directory: Path, task: Task) -> None`` —
   the trained model, so ``gsd-bench evaluate --checkpoint`` re-scores without retraining;
 - ``set_context(self, ctx: RunContext) -> None`` — called before ``fit`` with where to keep
-  resumable training checkpoints, whether to resume, where to log TensorBoard scalars and
-  whether to show a progress bar;
+  resumable training checkpoints, whether to resume, where to log TensorBoard scalars,
+  whether to show a progress bar and the learning curve's callback;
 - ``latent_dim: int`` and ``behaviors_for_latents(self, z: np.ndarray) -> Behaviors`` — latent
   methods, for latent-space maps (one behaviour per row of z, shape (n, latent_dim));
+- ``demo_latents(self, demos: Sequence[Trajectory]) -> np.ndarray`` — a latent method's inferred
+  latent of each demonstration, (len(demos), latent_dim), without changing the model: with
+  ``behaviors_for_latents`` it gives the record's ``demo_reproduction`` (does the policy, at a
+  demo's own latent, reproduce that demo's factor?);
 - ``diagnostics(self) -> dict[str, float]`` — training diagnostics stored in the run record
   (the online methods report the decoder's log q, its gain over the prior and GSD's λ);
 - ``population_twin(self) -> type | None`` — a class that trains several runs of this method
@@ -32,6 +36,7 @@ the command line as ``package.module:ClassName``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol, Sequence, runtime_checkable
@@ -41,7 +46,7 @@ import numpy as np
 from gsd_bench.io import atomic_write_bytes, atomic_write_json
 from gsd_bench.types import Trajectory
 
-__all__ = ["ResumeError", "Behaviors", "BatchedEnv", "Budget", "Task", "RunContext", "Method", "TIERS",
+__all__ = ["ResumeError", "Behaviors", "BatchedEnv", "Budget", "Task", "RunContext", "Method", "TIERS", "curve_iterations",
            "method_config", "method_diagnostics", "planned_config", "atomic_write_bytes", "atomic_write_json"]
 """``atomic_write_bytes`` / ``atomic_write_json`` are re-exported for methods: a checkpoint may be
 killed at any moment, so a method writes its files through them (whole file or none)."""
@@ -124,6 +129,19 @@ class RunContext:
     """Write TensorBoard scalars here when set."""
     progress: bool = True
     """Show a progress bar (env steps/s and main losses)."""
+    curve: Callable[[int], None] | None = None
+    """The learning curve: an online method calls ``curve(env_steps_done)`` after each of the
+    iterations ``curve_iterations(iterations, curve_points)``; the runner then scores the method's
+    behaviours as they are (``behaviors``, ``diagnostics``, ``demo_latents``) into the record's
+    ``curve``. Scoring reads the method and changes nothing it trains with."""
+    curve_points: int = 10
+    """How many evenly spaced points of the budget the curve has (the last one at the end)."""
+
+
+def curve_iterations(iterations: int, points: int) -> frozenset[int]:
+    """The iteration counts (1 … ``iterations``) after which a curve point is scored: ``points``
+    evenly spaced fractions of the budget, the last at its end."""
+    return frozenset(max(1, math.ceil(k * iterations / points)) for k in range(1, points + 1)) if points > 0 else frozenset()
 
 
 @runtime_checkable

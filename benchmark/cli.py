@@ -12,6 +12,7 @@ import importlib
 import sys
 from pathlib import Path
 
+from gsd_bench import numerics
 from gsd_bench.api import TIERS
 from gsd_bench.domains import domain_ids
 from gsd_bench.splits import SPLITS
@@ -209,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="resume an interrupted run from its checkpoint")
     s.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard scalars to DIR")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    numerics.add_argument(s)
     s.set_defaults(func=cmd_evaluate)
 
     from gsd_bench.experts import TRAINERS  # lazy strings only: nothing heavy is imported here
@@ -232,7 +234,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _numerics_choice(argv: list[str]) -> str | None:
+    """The ``--numerics`` value on a command line, read before argparse (and before torch loads)."""
+    for i, arg in enumerate(argv):
+        if arg == "--numerics" and i + 1 < len(argv):
+            return argv[i + 1]
+        if arg.startswith("--numerics="):
+            return arg.split("=", 1)[1]
+    return None
+
+
+def _switch_numerics(argv: list[str] | None) -> int | None:
+    """Run this command line in the mode its ``--numerics`` asks for: the mode is fixed when
+    ``gsd_bench`` loads, so a command asking for the other one starts again as a fresh process in
+    it (``gsd_bench.numerics``). None: this process's mode is the one asked for."""
+    choice = _numerics_choice(list(sys.argv[1:] if argv is None else argv))
+    if choice is None or choice not in numerics.MODES or choice == numerics.requested():
+        return None  # argparse reports a bad value
+    if argv is not None:  # called in-process (tests, scripts): this interpreter cannot change mode
+        print(f"gsd-bench: error: this Python process runs {numerics.requested()} numerics, fixed when gsd_bench "
+              f"was imported; set {numerics.MODE_ENV}={choice} before starting it", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    import os
+
+    sys.stdout.flush()
+    os.execve(sys.executable, [sys.executable, "-m", "gsd_bench.cli", *sys.argv[1:]], numerics.environment_for(choice))
+    return None  # pragma: no cover - execve does not return
+
+
 def main(argv: list[str] | None = None) -> int:
+    switched = _switch_numerics(argv)
+    if switched is not None:
+        return switched
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # what a record says it was made by

@@ -91,6 +91,12 @@ class DemoSet:
         train, test = check_split(split)
         return self.trajectories(train), self.trajectories(test)
 
+    def train_factors(self, split: str) -> np.ndarray:
+        """The measured factor of each of ``split(split)[0]``'s demos, in that order (evaluation
+        side: a method never sees it)."""
+        train, _ = check_split(split)
+        return self.omega_measured[np.isin(self.interval, train)]
+
 
 def generate(spec: DomainSpec, seed: int = DEMO_SEED) -> dict[str, np.ndarray]:
     """Roll out the expert on the 25 sampled factor targets (deterministic for a given seed)."""

@@ -25,8 +25,9 @@ from typing import Any, Sequence
 
 from gsd_bench import demos as demos_mod
 from gsd_bench.api import ResumeError, RunContext, planned_config
+from gsd_bench.curves import CURVE_POINTS
 from gsd_bench.plugins import make_method
-from gsd_bench.runner import (ConfigError, JobSpec, apply_overrides, check_writable, git_commit, make_task,
+from gsd_bench.runner import (ConfigError, JobSpec, apply_overrides, check_writable, git_commit, make_curve, make_task,
                               record_trained, validate)
 
 DEVICES = ("cpu", "cuda")
@@ -140,7 +141,7 @@ def state_path(job: JobSpec, out: Path) -> Path:
 
 def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resume: bool = False,
                    device: str = "cpu", demos_dir: Path | None = None,
-                   commands: Sequence[list[str]] | None = None) -> list[dict[str, Any]]:
+                   commands: Sequence[list[str]] | None = None, curve_points: int = CURVE_POINTS) -> list[dict[str, Any]]:
     """Train ``jobs`` as one population, then evaluate and record each; returns the records.
 
     ``out``: the results folder, or one per job (a tuning grid keeps its points in separate
@@ -164,7 +165,8 @@ def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resum
     spec, budget = validate(jobs[0])
     for j in jobs[1:]:
         validate(j)
-    train_demos, val_demos = demos_mod.load(jobs[0].domain, demos_dir).split(jobs[0].split)
+    demo_set = demos_mod.load(jobs[0].domain, demos_dir)
+    train_demos, val_demos = demo_set.split(jobs[0].split)
     members = []
     for j in jobs:
         m = make_method(j.method)
@@ -177,8 +179,11 @@ def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resum
     for j, o in zip(jobs, outs):
         check_writable(j.run_dir(o))
     task = make_task(spec, jobs[0].split, val_demos)
-    for m, j, o in zip(members, jobs, outs):
-        m.set_context(RunContext(checkpoint_dir=j.checkpoint_dir(o), resume=resume, progress=False))
+    curves = [make_curve(j, spec, budget, m, demo_set, j.checkpoint_dir(o), resume=resume) if curve_points > 0 else None
+              for m, j, o in zip(members, jobs, outs)]
+    for m, j, o, curve in zip(members, jobs, outs, curves):
+        m.set_context(RunContext(checkpoint_dir=j.checkpoint_dir(o), resume=resume, progress=False, curve=curve,
+                                 curve_points=curve_points))
     started = git_commit()  # as runner.run: the commit that trains, not the one at the end
     t0 = time.perf_counter()
     try:
@@ -196,7 +201,7 @@ def run_population(jobs: Sequence[JobSpec], out: Path | Sequence[Path], *, resum
                                      "exact": bool(population.exact), "fit_time_s": fit_time}}
         command = list(commands[k]) if commands is not None else list(sys.argv)
         records.append(record_trained(j, o, m, fit_time=fit_time, command=command, extra=provenance,
-                                      started_commit=started))
+                                      started_commit=started, curve=curves[k], demo_set=demo_set))
     return records
 
 

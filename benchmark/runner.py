@@ -23,7 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from gsd_bench import demos as demos_mod
+from gsd_bench import numerics
 from gsd_bench.api import TIERS, Budget, RunContext, Task, method_config, method_diagnostics
+from gsd_bench.curves import CURVE_FILE, CURVE_POINTS, CurveRecorder, demo_reproduction
 from gsd_bench.domains import get_domain
 from gsd_bench.domains.base import DomainSpec
 from gsd_bench.evaluator import evaluate_pool
@@ -161,7 +163,7 @@ def check_writable(folder: Path) -> None:
 def versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for pkg in ("gsd-bench", "numpy", "torch", "gymnasium", "scipy", "mujoco", "highway-env",
-                "stable-baselines3", "ray", "pybullet"):
+                "gymnasium-robotics", "stable-baselines3", "ray", "pybullet"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -209,9 +211,11 @@ def run(
     demos_dir: Path | None = None,
     command: list[str] | None = None,
     method: Any = None,
+    curve_points: int = CURVE_POINTS,
 ) -> dict[str, Any]:
     """Train (if the method learns), evaluate, write and return the run record. ``method``: an
-    instance to use instead of building ``job.method`` from the registry (the Python API)."""
+    instance to use instead of building ``job.method`` from the registry (the Python API);
+    ``curve_points``: learning-curve points of an online method (0: none)."""
     spec, budget = validate(job)
     demo_set = demos_mod.load(job.domain, demos_dir)
     train_demos, val_demos = demo_set.split(job.split)
@@ -221,9 +225,13 @@ def run(
     task = make_task(spec, job.split, val_demos)
     ckpt = job.checkpoint_dir(out)
     set_context = getattr(method, "set_context", None)
+    curve = None
     if callable(set_context):
-        set_context(RunContext(checkpoint_dir=ckpt, resume=resume, tensorboard_dir=tensorboard_dir, progress=progress))
+        curve = make_curve(job, spec, budget, method, demo_set, ckpt, resume=resume) if curve_points > 0 else None
+        set_context(RunContext(checkpoint_dir=ckpt, resume=resume, tensorboard_dir=tensorboard_dir, progress=progress,
+                               curve=curve, curve_points=curve_points))
     started = git_commit()  # the code that trains: a commit made during the run must not be credited
+    numerics.enforce()
     t0 = time.perf_counter()
     try:
         method.fit(task, train_demos, budget=budget, seed=job.seed)
@@ -232,7 +240,17 @@ def run(
                            f"was written") from exc
     fit_time = time.perf_counter() - t0
     saved = _save_model(method, job, ckpt)
-    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, started_commit=started)
+    return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, started_commit=started,
+                            curve=curve, demo_set=demo_set)
+
+
+def make_curve(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any, demo_set: demos_mod.DemoSet,
+               ckpt: Path, *, resume: bool) -> CurveRecorder:
+    """The learning-curve recorder a run hands its method (``RunContext.curve``)."""
+    train_demos, _ = demo_set.split(job.split)
+    return CurveRecorder(spec=spec, split=job.split, seed=job.seed, pool_size=budget.pool_size, demos=train_demos,
+                         factors=demo_set.train_factors(job.split), method=method, path=ckpt / CURVE_FILE,
+                         resume=resume)
 
 
 def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
@@ -246,7 +264,8 @@ def _save_model(method: Any, job: JobSpec, ckpt: Path) -> bool:
 
 
 def record_trained(job: JobSpec, out: Path, method: Any, *, fit_time: float, command: list[str] | None = None,
-                   extra: dict[str, Any] | None = None, started_commit: str | None = None) -> dict[str, Any]:
+                   extra: dict[str, Any] | None = None, started_commit: str | None = None,
+                   curve: CurveRecorder | None = None, demo_set: demos_mod.DemoSet | None = None) -> dict[str, Any]:
     """Save, evaluate and record a method already trained for ``job`` — what ``run`` does after
     ``fit`` — e.g. one member of a population (``gsd_bench.population``). ``extra``: keys added to
     the record (never replacing a standard one), such as the population's provenance;
@@ -254,7 +273,7 @@ def record_trained(job: JobSpec, out: Path, method: Any, *, fit_time: float, com
     spec, budget = validate(job)
     saved = _save_model(method, job, job.checkpoint_dir(out))
     return _score_and_write(job, spec, budget, method, out, fit_time, saved, command, extra=extra,
-                            started_commit=started_commit)
+                            started_commit=started_commit, curve=curve, demo_set=demo_set)
 
 
 @dataclass(frozen=True)
@@ -318,7 +337,8 @@ def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
     check_writable(model.job.run_dir(out))
     budget = get_budget(model.spec, model.job.budget)
     return _score_and_write(model.job, model.spec, budget, model.method, out, 0.0, True, command,
-                            path=rescore_path(model.job, out), rescore_of=str(checkpoint))
+                            path=rescore_path(model.job, out), rescore_of=str(checkpoint),
+                            demo_set=demos_mod.load(model.job.domain, demos_dir))
 
 
 def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
@@ -349,7 +369,8 @@ def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
     if old.get("job_key") != model.job.key():
         raise ConfigError(f"{path} is the record of another job (key {old.get('job_key')}) than the checkpoint "
                           f"{checkpoint} ({model.job.key()}); nothing was replaced")
-    evaluation, eval_time = _score(model.job, model.spec, get_budget(model.spec, model.job.budget), model.method)
+    evaluation, eval_time = _score(model.job, model.spec, get_budget(model.spec, model.job.budget), model.method,
+                                   demos_mod.load(model.job.domain, demos_dir))
     changed = [k for k, v in evaluation.items() if v != old.get(k)]
     earlier = old.get("rescored")
     history = [] if earlier is None else [*earlier.get("history", []),
@@ -361,9 +382,11 @@ def rescore_into_record(checkpoint: Path, *, demos_dir: Path | None = None,
     return path, record, changed
 
 
-def _score(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any) -> tuple[dict[str, Any], float]:
+def _score(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any,
+           demo_set: demos_mod.DemoSet | None = None) -> tuple[dict[str, Any], float]:
     """A trained method's pool scored by the protocol: the record's evaluation keys, and the wall
-    time it took."""
+    time it took. With ``demo_set``, a latent method's ``demo_reproduction`` too."""
+    numerics.enforce()  # a plug-in's fit may have changed the thread count
     t0 = time.perf_counter()
     behaviors = method.behaviors(budget.pool_size, seed=job.seed)
     if not (callable(getattr(behaviors, "act", None)) and callable(getattr(behaviors, "reset", None))):
@@ -373,6 +396,11 @@ def _score(job: JobSpec, spec: DomainSpec, budget: Budget, method: Any) -> tuple
                             f"no act(obs) and reset() (see gsd_bench.api.Behaviors)")
     result = evaluate_pool(spec, job.split, behaviors, budget.pool_size, seed=job.seed, who=f"method {job.method!r}")
     evaluation = {"pool_size": budget.pool_size, "episodes_per_behavior": spec.episodes_per_behavior, **result.metrics}
+    if demo_set is not None:
+        train_demos, _ = demo_set.split(job.split)
+        reproduced = demo_reproduction(spec, method, train_demos, demo_set.train_factors(job.split), seed=job.seed)
+        if reproduced is not None:
+            evaluation["demo_reproduction"] = reproduced
     return evaluation, time.perf_counter() - t0
 
 
@@ -391,14 +419,16 @@ def _made_by(command: list[str] | None, started_commit: str | None = None) -> di
         **changed,
         "command": command if command is not None else list(sys.argv),
         "host": {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": dict(cpu_kind())},
+        "numerics": numerics.provenance(),
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
 
 def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *, path: Path | None = None,
                      rescore_of: str | None = None, extra: dict[str, Any] | None = None,
-                     started_commit: str | None = None) -> dict[str, Any]:
-    evaluation, eval_time = _score(job, spec, budget, method)
+                     started_commit: str | None = None, curve: CurveRecorder | None = None,
+                     demo_set: demos_mod.DemoSet | None = None) -> dict[str, Any]:
+    evaluation, eval_time = _score(job, spec, budget, method, demo_set)
     record = {
         "schema_version": SCHEMA_VERSION,
         "method": job.method,
@@ -419,6 +449,8 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "checkpoint": str(job.checkpoint_dir(out).relative_to(job.root(out))) if saved else None,
         **_made_by(command, started_commit),
     }
+    if curve is not None and curve.points:
+        record["curve"] = list(curve.points)
     if rescore_of is not None:
         record["rescore_of"] = rescore_of
     for key, value in (extra or {}).items():  # e.g. a population's provenance (record_trained)

@@ -31,6 +31,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from gsd_bench import numerics
+
 from gsd_bench.tuning_rules import (RETURN_TOLERANCE, RULE_DOCS, RULES, SELECTION_FILE, PointScore,  # noqa: F401
                                      TuneError, load_selection, score_points, select, selection)
 
@@ -121,6 +123,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    numerics.add_argument(s)
     s.set_defaults(func=cmd_tune)
 
 

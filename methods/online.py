@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gsd_bench.api import Behaviors, Budget, RunContext, Task
+from gsd_bench.api import Behaviors, Budget, RunContext, Task, curve_iterations
 from gsd_bench.methods import configs
 from gsd_bench.methods.blocks import (OBS_NORM_MODES, DemoTensors, adam, demo_tensors, mlp, normalise, obs_clip,
                                       observation_normaliser)
@@ -286,6 +286,20 @@ class OnlineImitation:
         clip = obs_clip(self.cfg.obs_norm_mode) if self.cfg.obs_norm else None
         return LatentPolicyBehaviors(self.nets["policy"], z, self.shift, self.scale, clip)
 
+    def demo_latents(self, demos: Sequence[Trajectory]) -> np.ndarray:
+        """z^ξ of each demo under the decoder as it is, (len(demos), latent_dim); in eval mode, so a
+        spectrally normed decoder's power iteration does not advance (training is unchanged)."""
+        clip = obs_clip(self.cfg.obs_norm_mode) if self.cfg.obs_norm else None
+        demo = demo_tensors(demos, self.shift.numpy(), self.scale.numpy(), clip)
+        decoder = self.nets["decoder"]
+        was_training = decoder.training
+        decoder.eval()
+        try:
+            with torch.no_grad():
+                return infer_demo_latents(decoder, demo).numpy().astype(np.float64)
+        finally:
+            decoder.train(was_training)
+
     def save(self, directory: Path) -> None:
         tensors = {**net_tensors(self.nets), "obs_shift": self.shift, "obs_scale": self.scale}
         write_model(directory, tensors, self.config(), {DIAGNOSTICS_FILE: self.trace.to_json()})
@@ -338,6 +352,7 @@ class OnlineImitation:
         env = task.make_env(num_envs, seed)
         buf = Rollout.empty(horizon, num_envs, task.obs_dim, task.act_dim, self.cfg.latent_dim)
         reporter = Reporter(self.ctx, total=iterations * num_envs * horizon, start=start * num_envs * horizon)
+        curve_at = curve_iterations(iterations, self.ctx.curve_points) if self.ctx.curve is not None else ()
         try:
             for it in range(start, iterations):
                 t0 = time.perf_counter()
@@ -346,6 +361,9 @@ class OnlineImitation:
                 metrics["charts/env_steps_per_s"] = num_envs * horizon / (time.perf_counter() - t0)
                 self.trace.add(metrics)
                 reporter.update((it + 1) * num_envs * horizon, metrics)
+                if it + 1 in curve_at:  # before the checkpoint: a run killed between the two re-scores the point
+                    self.env_steps_used = (it + 1) * num_envs * horizon
+                    self.ctx.curve(self.env_steps_used)
                 if self.ctx.checkpoint_dir is not None and ((it + 1) % self.cfg.checkpoint_every == 0
                                                             or it + 1 == iterations):
                     self._save_state(it + 1, gen)

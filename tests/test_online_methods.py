@@ -20,7 +20,7 @@ PRESET_DOMAINS = ["pointmaze", "halfcheetah", "drivelaneshift", "fetchpickplace"
 SPLITS = ["interpolation", "extrapolation"]
 FAST = {"bc_warmstart_steps": "50"}
 NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
-           "factor_spread", "diagnostics", "env_steps")
+           "factor_spread", "diagnostics", "env_steps", "curve", "demo_reproduction")
 
 
 # --------------------------------------------------------------------------- configs and presets

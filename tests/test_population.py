@@ -42,7 +42,7 @@ DEVICE = os.environ.get("GSD_BENCH_TEST_DEVICE", "cpu")
 resume). CPU here and in CI; ``GSD_BENCH_TEST_DEVICE=cuda`` runs them on a GPU
 (scripts/device_population.sh). Tests against single runs stay on CPU: only there are they exact."""
 NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
-           "factor_spread", "diagnostics", "env_steps", "config", "job_key", "overrides")
+           "factor_spread", "diagnostics", "env_steps", "curve", "demo_reproduction", "config", "job_key", "overrides")
 
 
 class Interrupt(RuntimeError):

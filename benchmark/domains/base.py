@@ -79,6 +79,9 @@ class DomainSpec:
     """Optional: which episodes of a rollout did the task, (n,) bool (e.g. the block placed on the
     target line). Latent maps paint a behaviour that fails it white; without it, one whose
     normalised return is below the map's threshold."""
+    curve_pool_size: int | None = None
+    """Behaviours scored at each learning-curve point (``gsd_bench.curves``); None: the budget's
+    whole pool. Set where scoring the whole pool ten times would cost a large share of a run."""
     extra_metric_info: tuple[ExtraMetric, ...] = ()
     """How tables read ``extra_metrics``' outputs (direction, header, decimals); a metric not
     listed is a rate that is better high, shown with three decimals."""

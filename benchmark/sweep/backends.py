@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gsd_bench.numerics import child_env
 from gsd_bench.sweep.attempt import Attempt
 from gsd_bench.sweep.grid import SweepError
 from gsd_bench.sweep.jobs import is_finished
@@ -218,6 +219,8 @@ class RayBackend:
         self.out, self.timeout_s = out, timeout_s
         self.cpus, self.gpus = cpus_per_job, gpus_per_job
         self._started = False
+        # Plug-ins named package.module:Class next to the driver stay importable in local workers.
+        pythonpath = os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH", "")) if p)
         if not self.ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False}
             if address:
@@ -225,13 +228,13 @@ class RayBackend:
             else:
                 if workers:
                     kwargs["num_cpus"] = int(workers * cpus_per_job)
-                # Plug-ins named package.module:Class next to the driver stay importable in workers.
-                pythonpath = os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH", "")) if p)
                 kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": pythonpath}}
             self.ray.init(**kwargs)
             self._started = True
         self.slots = int(self.ray.cluster_resources().get("CPU", 0) // max(cpus_per_job, 1e-9))
-        self._remote = self.ray.remote(max_retries=0)(execute)
+        # a worker starts with this process's numerics (pinned or native), on any node of the cluster
+        env_vars = {**child_env(), **({"PYTHONPATH": pythonpath} if not address else {})}
+        self._remote = self.ray.remote(max_retries=0, runtime_env={"env_vars": env_vars})(execute)
         self.inflight: dict[Any, Pending] = {}
 
     def __enter__(self) -> RayBackend:

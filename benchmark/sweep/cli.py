@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from gsd_bench import numerics
 from gsd_bench.sweep.driver import print_summary, sweep
 from gsd_bench.sweep.grid import (SweepError, check_jobs, device_arg, expand_grid, job_label, number_arg, parse_overrides,
                                   parse_seeds, population_arg, split_list)
@@ -56,6 +57,7 @@ def add_parser(subparsers) -> None:
     s.add_argument("--dry-run", action="store_true", help="print the plan (run / resume / skip) and exit")
     s.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON to PATH")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    numerics.add_argument(s)
     s.set_defaults(func=cmd_sweep)
 
 

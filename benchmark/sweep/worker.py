@@ -19,13 +19,16 @@ from gsd_bench.sweep.jobs import is_finished, job_lock, set_aside, show, write_r
 
 
 def _limit_threads(threads: int) -> None:
-    # GSD_BENCH_SIM_THREADS: a simulator's thread pool (HalfCheetah) gets the job's CPUs too, so
-    # N workers on N cores do not each start one thread per core
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "GSD_BENCH_SIM_THREADS"):
-        os.environ[var] = str(threads)
+    # GSD_BENCH_SIM_THREADS: a simulator's thread pool (HalfCheetah) gets the job's CPUs, so N
+    # workers on N cores do not each start one thread per core; the learner keeps one thread in
+    # pinned numerics (gsd_bench.numerics)
+    from gsd_bench import numerics
+
+    variables = numerics.sim_threads(threads)
+    os.environ.update(variables)
     import torch
 
-    torch.set_num_threads(threads)
+    torch.set_num_threads(int(variables["OMP_NUM_THREADS"]))
 
 
 def execute(job_fields: dict[str, Any], out: str, *, resume: bool, attempt: int, threads: int = 1,

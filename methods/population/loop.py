@@ -37,7 +37,7 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 import torch
 
-from gsd_bench.api import Budget, ResumeError, Task, atomic_write_bytes
+from gsd_bench.api import Budget, ResumeError, Task, atomic_write_bytes, curve_iterations
 from gsd_bench.methods.blocks import DemoTensors, demo_tensors, obs_clip, observation_normaliser
 from gsd_bench.methods.decoder import gaussian_log_prob
 from gsd_bench.methods.online import OnlineConfig, OnlineImitation
@@ -254,6 +254,10 @@ class PopulationOnline:
             self._warm_start()
         env = MemberEnvs(task.make_env, self.P, num_envs, self.seeds)
         buf = MemberRollout.empty(horizon, self.P, num_envs, task.obs_dim, task.act_dim, cfg.latent_dim, self.device)
+        curves = [m.ctx.curve is not None for m in self.members]
+        if any(curves) and not all(curves):
+            raise PopulationError("either every member of a population keeps a learning curve or none does")
+        curve_at = curve_iterations(iterations, self.members[0].ctx.curve_points) if all(curves) else ()
         try:
             for it in range(start, iterations):
                 t0 = time.perf_counter()
@@ -264,6 +268,11 @@ class PopulationOnline:
                 metrics = {key: v.tolist() if isinstance(v, torch.Tensor) else v for key, v in metrics.items()}
                 for k, m in enumerate(self.members):
                     m.trace.add({key: v[k] for key, v in metrics.items()} | {"charts/env_steps_per_s": rate})
+                if it + 1 in curve_at:  # each member scored as its single run would be (OnlineImitation._fit)
+                    self.export()
+                    for m in self.members:
+                        m.env_steps_used = (it + 1) * num_envs * horizon
+                        m.ctx.curve(m.env_steps_used)
                 if self.state_path is not None and ((it + 1) % cfg.checkpoint_every == 0 or it + 1 == iterations):
                     self._save_state(it + 1)
                 if self.progress is not None:

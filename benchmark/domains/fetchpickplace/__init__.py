@@ -76,6 +76,7 @@ SPEC = DomainSpec(
     measure_factor=measure_factor,
     extra_metrics=extra_metrics,
     succeeded=placed,
+    curve_pool_size=300,  # its MuJoCo scene steps ~1k/s per copy
     notes=(
         "gymnasium-robotics FetchPickAndPlace model, table half-size y 0.35 -> 0.5 (MjSpec), "
         "actions x2, 20 substeps, 100 steps; reward -|x_block - x_target|, return over [-20, -5]; "

@@ -90,6 +90,7 @@ SPEC = DomainSpec(
     make_expert=make_expert,
     measure_factor=measure_factor,
     demo_omegas=demo_omegas,
+    curve_pool_size=150,  # 1500 behaviours × 5 episodes × 1000 steps per point would be minutes
     notes=(
         "gymnasium HalfCheetah-v5 batched via mujoco.rollout; reward 1[x_{t+1} > x_t] (Eq. 5), "
         "return over [0, 1050]; ω = (x_T − x_0)/(T·dt), 5 episodes per behaviour; expert = "

@@ -12,7 +12,9 @@ all of them (``PINNED``) unless ``GSD_BENCH_NUMERICS=native``:
   Reproducibility*; ``mkl_serv_cbwr_get`` reads AUTO under ``MKL_CBWR=AVX2`` on an AMD EPYC here).
   COMPATIBLE (SSE2 without the vendor-specific ``rcpps``/``rsqrtps``) is the branch that is the
   same on every vendor's CPU.
-- NumPy: the AVX-512 groups switched off (``NPY_DISABLE_CPU_FEATURES``), so it dispatches to AVX2.
+- NumPy: the AVX-512 groups switched off (``NPY_DISABLE_CPU_FEATURES``), so it dispatches to AVX2;
+  its bundled OpenBLAS (matrix products, ``linalg``: the table-tennis expert's inverse kinematics)
+  held at its Haswell kernels (``OPENBLAS_CORETYPE``), which every AVX2 CPU runs.
 - threads: one for torch, MKL and OpenMP. A simulator's own thread pool (``GSD_BENCH_SIM_THREADS``)
   is not pinned: each environment copy steps on its own, so its thread count changes no number.
 
@@ -44,6 +46,9 @@ PINNED = {
     # NumPy 2.x groups (X86_V4 = AVX-512 SKX) and the older single names, so either NumPy caps at AVX2
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR AVX512F AVX512CD AVX512_KNL AVX512_KNM "
                                 "AVX512_SKX AVX512_CLX AVX512_CNL",
+    # NumPy's and SciPy's bundled OpenBLAS picks kernels per CPU model (SkylakeX on AVX-512, Haswell
+    # on AVX2 machines, AMD's included); Haswell's run on every AVX2 CPU
+    "OPENBLAS_CORETYPE": "Haswell",
     **{var: "1" for var in THREAD_VARS},
 }
 """The environment of a pinned run, set before torch and NumPy load."""
@@ -160,6 +165,25 @@ def _mkl() -> dict[str, str]:
     return out
 
 
+def _numpy_blas_core() -> str:
+    """The kernels NumPy's bundled OpenBLAS chose (``Haswell``, ``SkylakeX``, …), or ``unknown``."""
+    import glob
+
+    import numpy
+
+    for path in glob.glob(os.path.join(os.path.dirname(numpy.__file__), os.pardir, "numpy.libs", "*openblas*")):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn.restype = ctypes.c_char_p
+                return fn().decode(errors="replace")
+    return "unknown"
+
+
 def _numpy_dispatch() -> str:
     """The widest NumPy dispatch group enabled here (``X86_V4`` = AVX-512, ``X86_V3`` = AVX2)."""
     try:
@@ -183,6 +207,7 @@ def provenance() -> dict[str, Any]:
         "torch_threads": torch.get_num_threads(),
         **_mkl(),
         "numpy_dispatch": _numpy_dispatch(),
+        "numpy_blas_core": _numpy_blas_core(),
         "env": {var: os.environ.get(var) for var in PINNED},
     }
     if mode == "native":
@@ -199,4 +224,6 @@ def provenance() -> dict[str, Any]:
         reasons.append(f"MKL ran its {info.get('mkl_cbwr')} branch, not COMPATIBLE")
     if info["numpy_dispatch"] == "X86_V4":
         reasons.append("NumPy dispatched AVX-512 loops")
+    if info["numpy_blas_core"] not in ("Haswell", "unknown"):
+        reasons.append(f"NumPy's OpenBLAS ran its {info['numpy_blas_core']} kernels, not Haswell")
     return {"mode": "unpinned" if reasons else "pinned", **({"reasons": reasons} if reasons else {}), **info}

@@ -39,7 +39,7 @@ def test_importing_gsd_bench_pins_torch_mkl_numpy_and_threads():
     assert got["mode"] == "pinned" and "reasons" not in got
     assert got["torch_capability"] == "AVX2" and got["torch_threads"] == 1
     assert got["blas"] == "mkl" and got["mkl_cbwr"] == "COMPATIBLE"
-    assert got["numpy_dispatch"] in ("X86_V3", "baseline")
+    assert got["numpy_dispatch"] in ("X86_V3", "baseline") and got["numpy_blas_core"] in ("Haswell", "unknown")
 
 
 def test_native_mode_leaves_the_libraries_alone():

@@ -129,7 +129,10 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
         "oracles first, then methods by average recovery error at K = 50; the best non-reference "
         "mean per column is bold. *paper* rows are the paper's App. H numbers for the same cell "
         "(5 seeds at the paper's budget, the authors' ceil-sized rounds) — comparable in kind, not "
-        "produced here." + _metric_notes(domain, tables), "",
+        "produced here. **not pinned**: seeds whose record was not made under pinned numerics (made "
+        "`--numerics native`, a pin defeated, or made before records named their numerics); such a "
+        "record repeats bit for bit only on the CPU kind it names (docs/reproducibility.md)."
+        + _metric_notes(domain, tables), "",
     ]
     for table in tables:
         recs = table.records

@@ -81,6 +81,7 @@ def main_columns(extras: list[str], domain: str | None = None) -> list[Column]:
                            lower_is_better=bool(info and info.lower_is_better),
                            decimals=info.decimals if info else None))
     cols.append(COLLAPSED)
+    cols.append(NOT_PINNED)
     cols.append(Column("env_steps", "env steps", lambda r: r.env_steps, kind="count"))
     cols.append(Column("wall_time_s", "wall s", lambda r: r.wall_time_s, kind="seconds"))
     return cols
@@ -93,6 +94,18 @@ def _collapsed(rec: RunRecord) -> float | None:
 
 COLLAPSED = Column("collapsed", "collapsed", _collapsed, kind="flag")
 """Seeds whose pool's 5–95 % factor range is below ``metrics.COLLAPSE_FRACTION`` of |Ω|."""
+
+
+def numerics_mode(rec: RunRecord) -> str:
+    """The numerics a record says it ran under (``gsd_bench.numerics``): ``pinned``, ``native``,
+    ``unpinned`` (asked for pinned, defeated) or ``unrecorded`` (made before records named it)."""
+    info = rec.extra.get("numerics")
+    mode = info.get("mode") if isinstance(info, dict) else None
+    return mode if mode in ("pinned", "native", "unpinned") else "unrecorded"
+
+
+NOT_PINNED = Column("not_pinned", "not pinned", lambda r: float(numerics_mode(r) != "pinned"), kind="flag")
+"""Seeds made without pinned numerics (native, defeated, or unrecorded): bit for bit only on their own CPU kind."""
 
 
 def diagnostic_columns() -> list[Column]:

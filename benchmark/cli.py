@@ -27,7 +27,7 @@ ENVIRONMENT_ERRNOS = {28, 122, 30, 13, 17, 20, 21}
 # Modules that define their own subcommands: ``add_parser(subparsers)`` registers one and sets
 # ``func`` to a callable taking the parsed args and returning an exit code.
 SUBCOMMAND_MODULES = ("gsd_bench.sweep", "gsd_bench.tune", "gsd_bench.leaderboard", "gsd_bench.plots",
-                      "gsd_bench.export")
+                      "gsd_bench.export", "gsd_bench.verify")
 
 
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:

@@ -276,6 +276,14 @@ def load_records(folder: str | Path) -> tuple[list[RunRecord], list[Problem]]:
     return list(by_key.values()), problems
 
 
+def numerics_mode(rec: RunRecord) -> str:
+    """The numerics a record says it ran under (``gsd_bench.numerics``): ``pinned``, ``native``,
+    ``unpinned`` (asked for pinned, defeated) or ``unrecorded`` (made before records named it)."""
+    info = rec.extra.get("numerics")
+    mode = info.get("mode") if isinstance(info, dict) else None
+    return mode if mode in ("pinned", "native", "unpinned") else "unrecorded"
+
+
 def read_records(folder: str | Path, *, warn: Callable[[str], None] | None = None) -> list[RunRecord]:
     """``load_records``' records, each problem reported through ``warn`` (default: a
     ``warning: …`` line on stderr) — what the CLI and ``gsd_bench.load_records`` do."""

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Callable
 
 from gsd_bench.display import reference_rank
 from gsd_bench.metrics import KS
-from gsd_bench.records import RunRecord, as_records, read_records
+from gsd_bench.records import RunRecord, as_records, numerics_mode, read_records
 from gsd_bench.statistics import mean_se
 
 if TYPE_CHECKING:
@@ -94,14 +94,6 @@ def _collapsed(rec: RunRecord) -> float | None:
 
 COLLAPSED = Column("collapsed", "collapsed", _collapsed, kind="flag")
 """Seeds whose pool's 5–95 % factor range is below ``metrics.COLLAPSE_FRACTION`` of |Ω|."""
-
-
-def numerics_mode(rec: RunRecord) -> str:
-    """The numerics a record says it ran under (``gsd_bench.numerics``): ``pinned``, ``native``,
-    ``unpinned`` (asked for pinned, defeated) or ``unrecorded`` (made before records named it)."""
-    info = rec.extra.get("numerics")
-    mode = info.get("mode") if isinstance(info, dict) else None
-    return mode if mode in ("pinned", "native", "unpinned") else "unrecorded"
 
 
 NOT_PINNED = Column("not_pinned", "not pinned", lambda r: float(numerics_mode(r) != "pinned"), kind="flag")

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from gsd_bench.api import curve_iterations
+from gsd_bench.plots.from_records import plot_curves
 from gsd_bench.population import run_population
-from gsd_bench.runner import JobSpec, run
+from gsd_bench.runner import ConfigError, JobSpec, run
 
 FAST = {"bc_warmstart_steps": "50", "update_interval": "500"}  # 8 iterations of the smoke budget
 NUMBERS = ("recovery_error", "train_recovery_error", "normalized_return", "factor_summary", "diagnostics",
@@ -58,3 +59,7 @@ def test_a_population_member_has_its_single_runs_curve(tmp_path):
     assert members[1]["curve"] == single["curve"]
     assert members[0]["curve"] != members[1]["curve"]
     assert np.isfinite([p["test"]["10"] for p in members[0]["curve"]]).all()
+    figure = plot_curves(members, tmp_path / "curves.png")
+    assert figure.stat().st_size > 10_000
+    with pytest.raises(ConfigError, match="learning curve"):
+        plot_curves([{**members[0], "curve": None}], tmp_path / "none.png")

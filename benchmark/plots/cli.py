@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from gsd_bench.plots.from_checkpoints import LatentCoverage, plot_latent, plot_pointmaze
-from gsd_bench.plots.from_records import plot_metrics, plot_recovery, plot_tradeoff
+from gsd_bench.plots.from_records import plot_curves, plot_metrics, plot_recovery, plot_tradeoff
 from gsd_bench.plots.names import checkpoint_figure_stem
 from gsd_bench.records import RunRecord, load_paper, read_records
 
@@ -30,7 +30,7 @@ def _cell_args(s) -> None:
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "plot", help="figures: recovery, tradeoff (from records), latent, pointmaze (from a checkpoint)",
+        "plot", help="figures: recovery, tradeoff, curves (from records), latent, pointmaze (from a checkpoint)",
         description="Figures from run records (recovery, tradeoff, offline) or from a checkpoint (latent, pointmaze).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  gsd-bench plot recovery --results leaderboards/records --budget quick --out figures\n"
@@ -61,6 +61,12 @@ def add_parser(subparsers) -> None:
     s.add_argument("--x", default="knn_entropy", help="extra metric on the x axis (default: knn_entropy)")
     s.add_argument("--y", default="success_rate", help="extra metric on the y axis (default: success_rate)")
     s.set_defaults(func=cmd_metrics)
+
+    s = sub.add_parser("curves", help="learning curves of online runs: test / train recovery error, return, demo "
+                                      "reproduction, log-q gain and λ against env steps, seed bands")
+    _record_args(s)
+    s.add_argument("--methods", help="comma-separated methods (default: every method with a curve)")
+    s.set_defaults(func=cmd_curves)
 
     for name, help_ in (("latent", "latent space coloured by the produced factor (paper Fig. 6), and the share of "
                                    "its cells in each factor interval (<figure>.coverage.json)"),
@@ -127,6 +133,16 @@ def cmd_metrics(args: argparse.Namespace) -> int:
     tier = args.budget or "all"
     path = plot_metrics(recs, Path(args.out) / f"metrics-{args.y}-vs-{args.x}-{tier}.png", x=args.x, y=args.y,
                         budget=args.budget)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    recs = _records(args.results)
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
+    tiers = sorted({r.budget for r in recs if r.extra.get("curve")})
+    tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
+    path = plot_curves(recs, Path(args.out) / f"curves-{tier}.png", budget=args.budget, methods=methods)
     print(f"wrote {path}")
     return 0
 

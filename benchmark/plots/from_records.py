@@ -230,3 +230,64 @@ def plot_metrics(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *,
                           lambda ax: (x.replace("_", " "), y.replace("_", " ")), _missing(every, x, y, budget))
     fig.suptitle(f"{y} vs {x} — budget tier {budget}, mean ± s.e. over seeds", fontsize=10)
     return save(fig, out)
+
+
+CURVE_PANELS = (
+    ("test K=10", lambda p: p["test"]["10"], "test avg recovery error, K = 10"),
+    ("test K=50", lambda p: p["test"]["50"], "test avg recovery error, K = 50"),
+    ("train K=10", lambda p: p["train"]["10"], "train avg recovery error, K = 10"),
+    ("return", lambda p: p["normalized_return"], "normalised return"),
+    ("demo MAE", lambda p: (p.get("demo_reproduction") or {}).get("mae"), "demo reproduction: |ω(z^ξ) − ω_demo|"),
+    ("log-q gain", lambda p: p.get("log_q_gain"), "decoder log-q gain (nats)"),
+    ("λ", lambda p: p.get("lambda_final"), "λ (GSD)"),
+)
+"""The learning-curve figure's columns: (short name, value of a curve point, axis label)."""
+
+
+def plot_curves(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, budget: str | None = None,
+                methods: Sequence[str] | None = None) -> Path:
+    """Each online record's learning curve (``curve``: env steps against the scores at 10 points of
+    its budget), mean ± s.e. band over seeds per method; one row per (domain, split)."""
+    from gsd_bench.runner import ConfigError
+
+    records = [r for r in as_records(records) if r.extra.get("curve")
+               and (methods is None or r.method in methods)]
+    if not records:
+        raise ConfigError("no record of these has a learning curve (online runs record one: `gsd-bench evaluate "
+                          "--method gsd`)")
+    records, budget = _select_tier(records, budget)
+    plt = pyplot()
+    cells, names = _cells(records), _methods(records)
+    style = _colors(names, _reference_ranks(records))
+    panels = [p for p in CURVE_PANELS if any(p[1](pt) is not None for r in records for pt in r.extra["curve"])]
+    fig, axes = plt.subplots(len(cells), len(panels), figsize=(3.2 * len(panels), 2.9 * len(cells)), squeeze=False,
+                             layout="constrained")
+    for row, ((domain, split), recs) in enumerate(cells.items()):
+        for col, (name, value, label) in enumerate(panels):
+            ax = axes[row, col]
+            for m in names:
+                by_steps: dict[int, list[float]] = defaultdict(list)
+                mine = [r for r in recs if r.label == m]
+                for r in mine:
+                    for pt in r.extra["curve"]:
+                        v = value(pt)
+                        if v is not None:
+                            by_steps[int(pt["env_steps"])].append(float(v))
+                if not by_steps:
+                    continue
+                steps = sorted(by_steps)
+                stats = [mean_se(by_steps[s]) for s in steps]
+                mean, se = np.array([s[0] for s in stats]), np.array([s[1] or 0.0 for s in stats])
+                ax.plot(steps, mean, marker="o", ms=2.5, label=f"{m} (n={len(mine)})", **style[m])
+                ax.fill_between(steps, mean - se, mean + se, color=style[m]["color"], alpha=0.2, lw=0)
+            if name == "λ" and ax.has_data():
+                ax.set_yscale("log")
+            ax.set_title(f"{domain} / {split} — {name}", fontsize=8)
+            ax.set_xlabel("env steps", fontsize=8)
+            ax.set_ylabel(label, fontsize=7)
+            ax.grid(alpha=0.3)
+    _figure_legend(fig, axes)
+    pools = sorted({pt["pool_size"] for r in records for pt in r.extra["curve"]})
+    fig.suptitle(f"Learning curves — budget tier {budget}, mean ± s.e. over seeds (pool of "
+                 f"{'/'.join(map(str, pools))} behaviours per point)", fontsize=10)
+    return save(fig, out)

@@ -51,25 +51,38 @@ class ConfigError(ValueError):
 
 @functools.cache  # read once per process; callers copy it
 def cpu_kind() -> dict[str, str]:
-    """The CPU's vendor, model and the instruction set torch's kernels use here (e.g. AVX512,
-    AVX2): numbers are bit-for-bit repeatable on one kind of CPU, and differ in the last bits
-    (then, through training, more) on another, so a record says which it came from."""
+    """The CPU's vendor, model, widest vector instruction set (``isa``: AVX512, AVX2) and the one
+    torch's kernels use here (AVX2 under pinned numerics): a record says which CPU it came from,
+    so a difference can be traced to its machine."""
     import torch
 
-    info = {"vendor": "", "model": platform.processor() or platform.machine(),
+    info = {"vendor": "", "model": platform.processor() or platform.machine(), "isa": "",
             "torch_capability": str(torch.backends.cpu.get_cpu_capability())}
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
                 key, _, value = line.partition(":")
-                if key.strip() == "vendor_id" and not info["vendor"]:
+                key = key.strip()
+                if key == "vendor_id" and not info["vendor"]:
                     info["vendor"] = value.strip()
-                elif key.strip() == "model name":
+                elif key == "model name" and info["model"] == (platform.processor() or platform.machine()):
                     info["model"] = value.strip()
+                elif key == "flags":
+                    flags = set(value.split())
+                    info["isa"] = "AVX512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "baseline"
                     break
     except OSError:  # not Linux: the platform's own description stays
         pass
     return info
+
+
+def cpu_label(cpu: Any) -> str:
+    """A CPU kind as records name it: model and widest vector ISA (``AMD EPYC (AVX512)``); the
+    model name alone does not tell two EPYC generations apart. Records made before ``isa`` was
+    kept name it by torch's kernel capability, which was the CPU's own then."""
+    if not isinstance(cpu, dict):
+        return "unrecorded"
+    return f"{cpu.get('model') or '?'} ({cpu.get('isa') or cpu.get('torch_capability') or '?'})"
 
 
 def get_budget(spec: DomainSpec, tier: str) -> Budget:

@@ -29,7 +29,7 @@ from typing import Any
 
 from gsd_bench import numerics
 from gsd_bench.records import RunRecord, load_records, numerics_mode
-from gsd_bench.runner import JobSpec, cpu_kind, git_commit, versions
+from gsd_bench.runner import JobSpec, cpu_kind, cpu_label, git_commit
 
 COMPARED = ("recovery_error", "train_recovery_error", "normalized_return", "extra_metrics", "factor_summary",
             "factor_spread", "env_steps", "diagnostics", "demo_reproduction", "curve")
@@ -68,11 +68,8 @@ def provenance_differences(rec: RunRecord, new: dict[str, Any]) -> list[str]:
     old_host, new_host = rec.extra.get("host") or {}, new.get("host") or {}
     old_cpu = old_host.get("cpu") if isinstance(old_host, dict) else None
     new_cpu = new_host.get("cpu") or {}
-    if not isinstance(old_cpu, dict):
-        out.append(f"CPU: not recorded, now {new_cpu.get('model')} ({new_cpu.get('torch_capability')})")
-    elif old_cpu.get("model") != new_cpu.get("model"):
-        out.append(f"CPU: {old_cpu.get('model')} ({old_cpu.get('torch_capability')}), now {new_cpu.get('model')} "
-                   f"({new_cpu.get('torch_capability')})")
+    if cpu_label(old_cpu) != cpu_label(new_cpu):
+        out.append(f"CPU: {cpu_label(old_cpu)}, now {cpu_label(new_cpu)}")
     old_mode, new_mode = numerics_mode(rec), (new.get("numerics") or {}).get("mode")
     if old_mode != new_mode:
         out.append(f"numerics: {old_mode}, now {new_mode}")
@@ -86,11 +83,9 @@ def provenance_differences(rec: RunRecord, new: dict[str, Any]) -> list[str]:
     return out
 
 
-def _same_kind(rec: RunRecord) -> bool:
+def record_cpu(rec: RunRecord) -> str:
     host = rec.extra.get("host") or {}
-    cpu = host.get("cpu") if isinstance(host, dict) else None
-    return isinstance(cpu, dict) and cpu.get("model") == cpu_kind()["model"] and \
-        cpu.get("torch_capability") == cpu_kind()["torch_capability"]
+    return cpu_label(host.get("cpu") if isinstance(host, dict) else None)
 
 
 def rerun(job: JobSpec, mode: str, out: Path) -> dict[str, Any]:
@@ -124,11 +119,9 @@ def verify_record(rec: RunRecord) -> Verdict:
     population = rec.extra.get("population")
     if isinstance(population, dict) and population.get("exact") is False:
         return Verdict(path, "skipped", mode, "an inexact population member (--fast): not its single run's numbers")
-    if mode != "pinned" and not _same_kind(rec):
-        host = rec.extra.get("host") or {}
-        cpu = (host.get("cpu") or {}).get("model") if isinstance(host, dict) else None
-        return Verdict(path, "skipped", mode, f"made with {mode} numerics on {cpu or 'an unrecorded CPU'}: "
-                                              f"verifiable only on that CPU kind (this is {cpu_kind()['model']})")
+    if mode != "pinned" and record_cpu(rec) != cpu_label(cpu_kind()):
+        return Verdict(path, "skipped", mode, f"made with {mode} numerics on {record_cpu(rec)}: verifiable only "
+                                              f"on that CPU kind (this is {cpu_label(cpu_kind())})")
     stale = check_stale(job, rec)
     if stale.stale:
         return Verdict(path, "stale", mode, stale.reason or "the method's config today is not the record's "
@@ -195,7 +188,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         raise ConfigError(f"no run records under {target}" + (f" of budget {args.budget!r}" if args.budget else ""))
     minutes = sum(r.wall_time_s or 0.0 for r in records) / 60
     print(f"verify: {len(records)} record(s), about {minutes:.0f} min as they were made; this machine: "
-          f"{cpu_kind()['model']} ({cpu_kind()['torch_capability']}), commit {git_commit()}", flush=True)
+          f"{cpu_label(cpu_kind())}, commit {git_commit()}", flush=True)
     verdicts = []
     for rec in records:
         v = verify_record(rec)

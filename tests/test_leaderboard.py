@@ -330,3 +330,20 @@ def test_reference_rows_are_the_methods_declared_so():
     from gsd_bench.display import reference_rank
 
     assert [reference_rank(m) for m in ("oracle-full", "oracle-train", "gsd", "not-a-method")] == [0, 1, None, None]
+
+
+def test_records_from_an_uncommitted_tree_are_refused_unless_allowed(tmp_path, monkeypatch, capsys):
+    from gsd_bench.cli import main
+    from gsd_bench.runner import JobSpec, run
+
+    rec = run(JobSpec(method="oracle-full", budget="smoke"), tmp_path / "rec", progress=False)
+    path = tmp_path / "rec" / "pointmaze" / "extrapolation" / "oracle-full" / "seed0.json"
+    path.write_text(json.dumps({**rec, "git_commit": "0" * 40 + "-dirty"}))
+    monkeypatch.delenv("GSD_BENCH_ALLOW_DIRTY", raising=False)
+    assert main(["leaderboard", "--results", str(tmp_path / "rec"), "--out", str(tmp_path / "lb"), "--no-figures"]) == 2
+    assert "--allow-dirty" in capsys.readouterr().err and not (tmp_path / "lb").exists()
+    assert main(["leaderboard", "--results", str(tmp_path / "rec"), "--out", str(tmp_path / "lb"), "--no-figures",
+                 "--allow-dirty"]) == 0
+    table = (tmp_path / "lb" / "pointmaze-extrapolation.md").read_text()
+    assert "dirty tree" in table and "| 1/1 |" in table
+    assert "--allow-dirty" in (tmp_path / "lb" / "README.md").read_text()

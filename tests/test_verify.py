@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from gsd_bench.runner import JobSpec, cpu_kind, run
+from gsd_bench.runner import cpu_kind, cpu_label
 
 GSD_BENCH = str(Path(sys.executable).with_name("gsd-bench"))
 SET = Path(__file__).resolve().parent.parent / "evidence" / "verification" / "smoke"
@@ -86,9 +86,9 @@ def test_the_committed_verification_set_reproduces_on_its_cpu_kind():
     and docs/reproducibility.md records each kind seen."""
     records = sorted(SET.rglob("seed0.json"))
     assert len(records) >= 20
-    kinds = {json.loads(p.read_text())["host"]["cpu"]["model"] for p in records}
+    kinds = {cpu_label(json.loads(p.read_text())["host"]["cpu"]) for p in records}
     done = verify(str(SET), "--sample", "4", "--seed", "1")
-    if cpu_kind()["model"] not in kinds:
-        pytest.skip(f"this CPU ({cpu_kind()['model']}) is not the set's ({', '.join(sorted(kinds))}): "
+    if cpu_label(cpu_kind()) not in kinds:
+        pytest.skip(f"this CPU ({cpu_label(cpu_kind())}) is not the set's ({', '.join(sorted(kinds))}): "
                     f"verify exit {done.returncode}\n{done.stdout}")
     assert done.returncode == 0, done.stdout + done.stderr

@@ -21,6 +21,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--no-figures", action="store_true", help="tables only")
     s.add_argument("--include-stale", action="store_true",
                    help="keep records made with another config than the method's current preset (left out by default)")
+    s.add_argument("--allow-dirty", action="store_true",
+                   help="show records made from an uncommitted tree (refused by default, or set "
+                        "GSD_BENCH_ALLOW_DIRTY=1), counted per row")
     s.set_defaults(func=cmd_leaderboard)
     c = subparsers.add_parser("compare", help="a re-run's records against the records of the same jobs (statistically the same?)",
                               description="Compare the records under --against with those of the same jobs under --results: "
@@ -43,7 +46,8 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     try:
         paths = write_leaderboards(Path(args.results), Path(args.out),
                                    paper_csv=Path(args.paper_csv) if args.paper_csv else None,
-                                   figures=not args.no_figures, include_stale=args.include_stale)
+                                   figures=not args.no_figures, include_stale=args.include_stale,
+                                   allow_dirty=True if args.allow_dirty else None)
     except FileNotFoundError as exc:
         raise OutputError(str(exc)) from exc
     for p in paths:

@@ -19,8 +19,8 @@ def sweep_command(table: Table, rows: list[Row], *, out: str | None = None) -> s
                    [(r.method, k, v) for r in rows for k, v in sorted(r.overrides.items())], out)
 
 
-def leaderboard_command(records_dir: str, out_dir: str) -> str:
-    return f"gsd-bench leaderboard --results {records_dir} --out {out_dir}"
+def leaderboard_command(records_dir: str, out_dir: str, *, allow_dirty: bool = False) -> str:
+    return f"gsd-bench leaderboard --results {records_dir} --out {out_dir}" + (" --allow-dirty" if allow_dirty else "")
 
 
 def records_root(table: Table, records_dir: str) -> str:

@@ -131,7 +131,8 @@ def render_markdown(domain: str, split: str, tables: list[Table], paper: dict, r
         "(5 seeds at the paper's budget, the authors' ceil-sized rounds) — comparable in kind, not "
         "produced here. **not pinned**: seeds whose record was not made under pinned numerics (made "
         "`--numerics native`, a pin defeated, or made before records named their numerics); such a "
-        "record repeats bit for bit only on the CPU kind it names (docs/reproducibility.md)."
+        "record repeats bit for bit only on the CPU kind it names (docs/reproducibility.md). **dirty "
+        "tree**: seeds made from uncommitted code (shown only with `--allow-dirty`)."
         + _metric_notes(domain, tables), "",
     ]
     for table in tables:
@@ -251,13 +252,15 @@ def _num(x: float | None) -> str:
 
 
 def render_index(files: list[tuple[str, str, list[Table]]], figures: list[Path], out: Path,
-                 records_dir: str, out_dir: str, *, from_records: set[Path] | None = None) -> str:
+                 records_dir: str, out_dir: str, *, from_records: set[Path] | None = None, dirty: int = 0) -> str:
     lines = [
         GENERATED, "", "# gsd-bench leaderboards", "",
         "Every number comes from the run records in "
         f"[`{records_dir}`]({_rel(Path(records_dir), out)}) (mean ± standard error over training seeds). "
         "Regenerate everything (tables, CSVs, figures) from them with:", "", "```bash",
-        leaderboard_command(records_dir, out_dir), "```", "",
+        leaderboard_command(records_dir, out_dir, allow_dirty=dirty > 0), "```", "",
+        *([f"{dirty} of the records shown were made from an uncommitted tree (`--allow-dirty`): each table's "
+           "*dirty tree* column counts them per row; their code cannot be checked out again.", ""] if dirty else []),
         "| domain | split | budget tiers | methods | seeds | table | CSV |", "|---|---|---|---|---|---|---|",
     ]
     for stem, _, tables in files:

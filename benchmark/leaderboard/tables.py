@@ -82,6 +82,7 @@ def main_columns(extras: list[str], domain: str | None = None) -> list[Column]:
                            decimals=info.decimals if info else None))
     cols.append(COLLAPSED)
     cols.append(NOT_PINNED)
+    cols.append(DIRTY)
     cols.append(Column("env_steps", "env steps", lambda r: r.env_steps, kind="count"))
     cols.append(Column("wall_time_s", "wall s", lambda r: r.wall_time_s, kind="seconds"))
     return cols
@@ -95,6 +96,14 @@ def _collapsed(rec: RunRecord) -> float | None:
 COLLAPSED = Column("collapsed", "collapsed", _collapsed, kind="flag")
 """Seeds whose pool's 5–95 % factor range is below ``metrics.COLLAPSE_FRACTION`` of |Ω|."""
 
+
+def is_dirty(rec: RunRecord) -> bool:
+    """Made from an uncommitted tree: its code cannot be checked out again."""
+    return bool(rec.git_commit) and str(rec.git_commit).endswith("-dirty")
+
+
+DIRTY = Column("dirty_tree", "dirty tree", lambda r: float(is_dirty(r)), kind="flag")
+"""Seeds made from an uncommitted tree (shown only with ``--allow-dirty``)."""
 
 NOT_PINNED = Column("not_pinned", "not pinned", lambda r: float(numerics_mode(r) != "pinned"), kind="flag")
 """Seeds made without pinned numerics (native, defeated, or unrecorded): bit for bit only on their own CPU kind."""

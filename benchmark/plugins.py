@@ -80,3 +80,34 @@ def make_method(name: str) -> Any:
         return cls()
     except TypeError as exc:
         raise PluginError(f"method {name!r} must be constructible with no arguments: {exc}") from exc
+
+
+def method_source(cls: type) -> dict[str, str] | None:
+    """Where a third-party method's code comes from, for its records: the distribution that
+    provides its module (name and version, when installed as one), the module, and the sha256 of
+    the file that defines the class. None for a built-in method (the project's commit covers it).
+    Only the class's own file is hashed: a change in another module of the plug-in is not seen."""
+    import hashlib
+    import inspect
+    from importlib.metadata import packages_distributions, version
+
+    module = cls.__module__
+    if module == "gsd_bench" or module.startswith("gsd_bench."):
+        return None
+    out = {"module": module, "class": cls.__qualname__}
+    top = module.split(".")[0]
+    dists = packages_distributions().get(top, [])
+    if dists:
+        out["distribution"] = dists[0]
+        try:
+            out["version"] = version(dists[0])
+        except Exception:  # a distribution without metadata: name only
+            pass
+    try:
+        path = inspect.getsourcefile(cls)
+        if path:
+            with open(path, "rb") as f:
+                out["sha256"] = hashlib.sha256(f.read()).hexdigest()
+    except (OSError, TypeError):  # no source file (a compiled or interactive class): nothing to hash
+        pass
+    return out

@@ -30,7 +30,7 @@ from gsd_bench.domains import get_domain
 from gsd_bench.domains.base import DomainSpec
 from gsd_bench.evaluator import evaluate_pool
 from gsd_bench.io import atomic_write_json
-from gsd_bench.plugins import make_method
+from gsd_bench.plugins import make_method, method_source
 from gsd_bench.splits import check_split
 
 SCHEMA_VERSION = 1
@@ -460,6 +460,7 @@ def _score_and_write(job, spec, budget, method, out, fit_time, saved, command, *
         "config": method_config(method),
         "diagnostics": method_diagnostics(method),
         "checkpoint": str(job.checkpoint_dir(out).relative_to(job.root(out))) if saved else None,
+        **({"method_source": source} if (source := method_source(type(method))) else {}),
         **_made_by(command, started_commit),
     }
     if curve is not None and curve.points:

@@ -69,6 +69,9 @@ def check_stale(job: JobSpec, record: Mapping[str, Any]) -> StaleCheck:
     moved = domain_moved_on(job.domain, record.get("gym_id"))
     if moved:
         return StaleCheck(Staleness.STALE, moved)
+    changed = plugin_changed(job.method, record.get("method_source"))
+    if changed:
+        return StaleCheck(Staleness.STALE, changed)
     config = record.get("config")
     if not isinstance(config, dict):
         return StaleCheck(Staleness.CURRENT)
@@ -79,6 +82,23 @@ def check_stale(job: JobSpec, record: Mapping[str, Any]) -> StaleCheck:
         return StaleCheck(Staleness.CURRENT)
     stale = _canonical({**plan.legacy, **config}) != plan.text
     return StaleCheck(Staleness.STALE if stale else Staleness.CURRENT)
+
+
+def plugin_changed(method: str, source: Any) -> str | None:
+    """Why a third-party method's record no longer describes its code (its class's file hashes
+    otherwise than when the record was made), or None."""
+    if not isinstance(source, dict) or not isinstance(source.get("sha256"), str):
+        return None
+    try:
+        from gsd_bench.plugins import load_method_class, method_source
+
+        now = method_source(load_method_class(method))
+    except Exception:  # the method does not load: the plan check says so
+        return None
+    if now is not None and now.get("sha256") not in (None, source["sha256"]):
+        return (f"the plug-in's source changed since the record was made ({source.get('module')}: sha256 "
+                f"{source['sha256'][:12]}…, now {now['sha256'][:12]}…)")
+    return None
 
 
 def domain_moved_on(domain: str, gym_id: Any) -> str | None:

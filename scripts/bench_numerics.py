@@ -5,8 +5,9 @@
 Each measurement is a fresh process (the mode is fixed when gsd_bench loads): GSD trains for
 ``--steps`` environment steps, then its pool of ``--pool`` behaviours is rolled out and scored.
 The modes alternate, ``--rounds`` times each, so both see the same machine load; the table gives
-the median times and the ratio pinned / native (above 1: pinned is slower). The ratio is the
-figure; absolute times drift on a shared machine.
+the median CPU time of the process (``time.process_time``: on a shared machine it counts the work
+done, not the waiting) and the ratio pinned / native (above 1: pinned is slower). The ratio is the
+figure; absolute times drift.
 """
 
 from __future__ import annotations
@@ -32,12 +33,12 @@ spec = get_domain(domain)
 train, val = demos.load(domain).split("extrapolation")
 method = make_method("gsd")
 numerics.enforce()
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 method.fit(make_task(spec, "extrapolation", val), train, budget=Budget(tier="quick", env_steps=steps, pool_size=pool), seed=0)
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 result = evaluate_pool(spec, "extrapolation", method.behaviors(pool, seed=0), pool, seed=0, who="gsd")
-t2 = time.perf_counter()
-print(json.dumps({"fit_s": t1 - t0, "eval_s": t2 - t1, "mode": numerics.provenance()["mode"],
+t2, c2 = time.perf_counter(), time.process_time()
+print(json.dumps({"fit_s": c1 - c0, "eval_s": c2 - c1, "fit_wall_s": t1 - t0, "eval_wall_s": t2 - t1, "mode": numerics.provenance()["mode"],
                   "error": result.metrics["recovery_error"]["average"]["10"]}))
 """
 
@@ -58,7 +59,8 @@ def main() -> None:
     ap.add_argument("--pool", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
-    print(f"| domain | loop pinned (s) | loop native (s) | loop ratio | eval pinned (s) | eval native (s) | eval ratio |")
+    print("| domain | loop pinned (CPU s) | loop native (CPU s) | loop ratio | eval pinned (CPU s) | eval native (CPU s) "
+          "| eval ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for domain in args.domains.split(","):
         runs: dict[str, list[dict]] = {"pinned": [], "native": []}

@@ -39,6 +39,7 @@ def _install_fake_dist(root: Path, name: str = "toy-plugin") -> None:
     info.mkdir()
     (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[gsd_bench.methods]\nstraight = toy_plugin:StraightLine\n")
+    (info / "top_level.txt").write_text("toy_plugin\n")
 
 
 @pytest.fixture
@@ -60,6 +61,23 @@ def test_entry_point_plugin_is_listed_and_runs(plugin_path, tmp_path, capsys):
     # 25 steps of 0.2 overshoot the goal to x = 3, one unit away: normalised return 1 − 1/4.
     assert rec["recovery_error"]["average"]["50"] == pytest.approx(0.8, abs=1e-6)
     assert rec["normalized_return"] == pytest.approx(0.75)
+
+
+def test_a_plugin_record_names_its_source_and_goes_stale_when_it_changes(plugin_path, tmp_path):
+    from gsd_bench.runner import JobSpec, run
+    from gsd_bench.staleness import check_stale
+
+    job = JobSpec(method="straight", budget="smoke")
+    rec = run(job, tmp_path / "out", progress=False)
+    source = rec["method_source"]
+    assert source["distribution"] == "toy-plugin" and source["version"] == "0.1"
+    assert source["module"] == "toy_plugin" and len(source["sha256"]) == 64
+    assert not check_stale(job, rec).stale
+    (plugin_path / "toy_plugin.py").write_text(PLUGIN + "\n# a changed plug-in\n")
+    check = check_stale(job, rec)
+    assert check.stale and "source changed" in check.reason  # a sweep re-runs it, a leaderboard leaves it out
+    builtin = run(JobSpec(method="oracle-full", budget="smoke"), tmp_path / "out", progress=False)
+    assert "method_source" not in builtin  # the project's commit covers its own methods
 
 
 def test_module_colon_class_without_installing(plugin_path, tmp_path):

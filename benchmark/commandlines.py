@@ -4,6 +4,8 @@ command (sweeps, staleness warnings, leaderboard tables), so none of those impor
 
 from __future__ import annotations
 
+import shlex
+
 
 def format_seeds(seeds: list[int]) -> str:
     """Inverse of the sweep's seed parser (``gsd_bench.sweep.parse_seeds``): [0, 1, 2, 4] → ``"0-2,4"``."""
@@ -23,6 +25,10 @@ def sweep_command(methods: list[str], domain: str, split: str, seeds: list[int],
     """The one ``gsd-bench sweep`` command line that makes records (tables print it to reproduce
     themselves, stale-record warnings to refresh one): ``sets`` are (method, key, value) as
     ``--set method:key=value``; ``--out`` when given."""
-    cmd = (f"gsd-bench sweep --methods {','.join(dict.fromkeys(methods))} --domains {domain} --splits {split} "
-           f"--seeds {format_seeds(seeds)} --budget {budget}" + "".join(f" --set {m}:{k}={v}" for m, k, v in sets))
-    return cmd if out is None else f"{cmd} --out {out}"
+    args = ["gsd-bench", "sweep", "--methods", ",".join(dict.fromkeys(methods)), "--domains", domain, "--splits",
+            split, "--seeds", format_seeds(seeds), "--budget", budget]
+    for m, k, v in sets:
+        args += ["--set", f"{m}:{k}={v}"]
+    if out is not None:
+        args += ["--out", out]
+    return shlex.join(args)  # values from records are quoted: pasting the line runs one command

@@ -34,11 +34,14 @@ def fmt_pm(m: float, se: float | None, places: int | None = None) -> str:
 @functools.cache
 def reference_rank(method: str) -> int | None:
     """Where ``method`` stands among the reference rows (0 first), or None for an ordinary
-    method — also for a name the registry cannot load (that is the runner's error to report).
+    method — also for a name the registry cannot load (that is the runner's error to report) and
+    for a ``package.module:Class`` name, which is never imported from a record.
 
     A method declares it with ``reference_row = <int>`` on its class (``methods/oracles.py``)."""
-    from gsd_bench.plugins import PluginError, UnknownMethodError, load_method_class
+    from gsd_bench.plugins import PluginError, UnknownMethodError, load_method_class, registered
 
+    if method not in registered():  # a name read from a record: only registered methods are loaded
+        return None
     try:
         cls = load_method_class(method)
     except (UnknownMethodError, PluginError):

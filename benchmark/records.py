@@ -16,6 +16,7 @@ import csv
 import dataclasses
 import json
 import math
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -191,13 +192,35 @@ _NULLABLE = ("train_recovery_error", "config")
 """Optional fields whose stored null is kept as null rather than read as absent."""
 
 
+NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+"""What a record's ``domain``, ``split`` and ``budget`` may be: they become folder and file names."""
+METHOD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}(:[A-Za-z_][A-Za-z0-9_.]{0,99})?$")
+"""A registered name or ``package.module:Class`` — a label when read from a file, never imported."""
+OVERRIDE_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
+LIMIT = 1e15
+"""The largest magnitude a record's numbers may have (an error, a return, a count, a time)."""
+
+
+def _printable(text: str) -> bool:
+    return text.isprintable() and len(text) <= 200
+
+
 def _problem(rec: RunRecord) -> str | None:
-    """What is wrong with a record's content (types, finiteness, every K present), or None."""
+    """What is wrong with a record's content (types, names, finiteness and range, every K
+    present), or None."""
     if not _is_int(rec.schema_version):
         return "schema_version is not an integer"
     for key in ("method", "domain", "split", "budget"):
         if not isinstance(getattr(rec, key), str) or not getattr(rec, key):
             return f"{key} is not a non-empty string"
+    for key in ("domain", "split", "budget"):
+        if not NAME.match(getattr(rec, key)):
+            return f"{key} {getattr(rec, key)!r} is not a name (lower-case letters, digits, '_', '-', '.')"
+    if not METHOD_NAME.match(rec.method):
+        return f"method {rec.method!r} is not a method name (a registered name or package.module:Class)"
+    for k, v in rec.overrides.items() if isinstance(rec.overrides, dict) else ():
+        if not OVERRIDE_KEY.match(str(k)) or not isinstance(v, str) or not _printable(v):
+            return f"override {k!r}={v!r} is not a plain key=value option"
     if not _is_int(rec.seed) or rec.seed < 0:
         return "seed is not a non-negative integer"
     for key in ("recovery_error", "train_recovery_error"):
@@ -208,22 +231,26 @@ def _problem(rec: RunRecord) -> str | None:
             cells = table.get(stat) if isinstance(table, dict) else None
             if not isinstance(cells, dict) or not all(_finite(cells.get(str(k))) for k in KS):
                 return f"{key}.{stat} does not hold a finite number for every K in {', '.join(map(str, KS))}"
-    if not _finite(rec.normalized_return):
+    if not _finite(rec.normalized_return) or abs(rec.normalized_return) > LIMIT:
         return "normalized_return is not a finite number"
+    for key in ("recovery_error", "train_recovery_error"):
+        table = getattr(rec, key) or {}
+        if any(abs(table[stat][str(k)]) > LIMIT for stat in STATISTICS for k in KS):
+            return f"{key} holds a number beyond ±{LIMIT:g}"
     for key in ("extra_metrics", "desired", "factor_spread", "overrides", "diagnostics", "versions", "extra"):
         if not isinstance(getattr(rec, key), dict):
             return f"{key} is not an object"
     if rec.config is not None and not isinstance(rec.config, dict):
         return "config is not an object"
-    bad = [k for k, v in rec.extra_metrics.items() if not _finite(v)]
+    bad = [k for k, v in rec.extra_metrics.items() if not _finite(v) or abs(v) > LIMIT]
     if bad:
         return f"extra_metrics {', '.join(bad)} is not a finite number"
     for key in ("pool_size", "episodes_per_behavior", "env_steps"):
         value = getattr(rec, key)
-        if value is not None and (not _is_int(value) or value < 0):
-            return f"{key} is not a non-negative integer"
-    if rec.wall_time_s is not None and not _finite(rec.wall_time_s):
-        return "wall_time_s is not a finite number"
+        if value is not None and (not _is_int(value) or not 0 <= value <= LIMIT):
+            return f"{key} is not a non-negative integer up to {LIMIT:g}"
+    if rec.wall_time_s is not None and (not _finite(rec.wall_time_s) or not 0 <= rec.wall_time_s <= LIMIT):
+        return "wall_time_s is not a finite, non-negative number of seconds"
     for key in ("job_key", "git_commit", "finished_at", "gym_id"):
         if getattr(rec, key) is not None and not isinstance(getattr(rec, key), str):
             return f"{key} is not a string"

@@ -300,8 +300,12 @@ class LoadedModel:
     task: Task
 
 
-def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> LoadedModel:
-    """Rebuild a trained method from ``…/seed<N>.ckpt`` (its ``job.json``, overrides and ``load``)."""
+def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None, method: str | None = None) -> LoadedModel:
+    """Rebuild a trained method from ``…/seed<N>.ckpt`` (its ``job.json``, overrides and ``load``).
+
+    ``job.json`` is a file, so its method is resolved by registered name only: a
+    ``package.module:Class`` name in it is imported only when the caller names the same method
+    (``method``: what the user typed, e.g. ``evaluate --checkpoint … --method pkg.mod:Class``)."""
     checkpoint = Path(checkpoint)
     job_file = checkpoint / "job.json"
     if not job_file.exists():
@@ -314,6 +318,12 @@ def load_checkpoint(checkpoint: Path, *, demos_dir: Path | None = None) -> Loade
     except (OSError, ValueError, TypeError) as exc:
         raise OutputError(f"{job_file} is unreadable ({exc}); the checkpoint is damaged — re-run its job "
                           f"to re-create it") from exc
+    from gsd_bench.plugins import registered
+
+    if job.method not in registered() and job.method != method:
+        raise ConfigError(f"{job_file} names method {job.method!r}, which is not registered here; a module:Class "
+                          f"name read from a file is never imported. If you trust it, name it yourself: "
+                          f"`gsd-bench evaluate --checkpoint {checkpoint} --method {job.method}`")
     spec, _ = validate(job)
     _, val_demos = demos_mod.load(job.domain, demos_dir).split(job.split)
     method = make_method(job.method)
@@ -343,7 +353,7 @@ def rescore(checkpoint: Path, out: Path, *, demos_dir: Path | None = None,
     """Re-evaluate a saved model (``gsd-bench evaluate --checkpoint``) without retraining; the
     record goes to ``rescore_path`` so the training record's provenance is never overwritten.
     ``method``, when given, must be the checkpoint's."""
-    model = load_checkpoint(checkpoint, demos_dir=demos_dir)
+    model = load_checkpoint(checkpoint, demos_dir=demos_dir, method=method)
     if method is not None and method != model.job.method:
         raise ConfigError(f"--method {method!r} conflicts with the checkpoint {checkpoint}, which is "
                           f"{model.job.method!r}'s; drop --method when re-scoring")

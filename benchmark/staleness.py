@@ -59,16 +59,24 @@ class _Plan:
     """Why no plan could be made (the method, the step and the exception)."""
 
 
-def check_stale(job: JobSpec, record: Mapping[str, Any]) -> StaleCheck:
+def check_stale(job: JobSpec, record: Mapping[str, Any], *, named_by_file: bool = False) -> StaleCheck:
     """Compare the record's stored config with what ``job``'s method would plan today.
 
     A key the stored config lacks (the option did not exist when the record was made) is read at
     the method's ``legacy_config`` value — the setting that reproduces what runs did before the
     option existed — so adding an option does not make every old record stale, while changing
-    its default does."""
+    its default does. ``named_by_file``: the job was read from a record (a leaderboard's), so a
+    method not registered here is not imported to plan it (``UNKNOWN``)."""
     moved = domain_moved_on(job.domain, record.get("gym_id"))
     if moved:
         return StaleCheck(Staleness.STALE, moved)
+    if named_by_file:
+        from gsd_bench.plugins import registered
+
+        if job.method not in registered():
+            return StaleCheck(Staleness.UNKNOWN, f"method {job.method!r} is not registered here, and a name read "
+                                                 "from a file is never imported (register the plug-in's entry "
+                                                 "point to have its records checked)")
     changed = plugin_changed(job.method, record.get("method_source"))
     if changed:
         return StaleCheck(Staleness.STALE, changed)
@@ -184,7 +192,7 @@ def drop_stale(records: list, *, warn: Callable[[str], None] | None = None) -> l
         except (TypeError, ValueError):
             kept.append(rec)
             continue
-        check = check_stale(job, rec)
+        check = check_stale(job, rec, named_by_file=True)
         if check.staleness is Staleness.UNKNOWN:
             warn(f"cannot tell whether {rec.path} is stale ({check.reason}); kept it")
         if check.stale:

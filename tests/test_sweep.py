@@ -236,6 +236,9 @@ def test_ray_backend_sweep_crash_and_idempotence(tmp_path, toys, monkeypatch):
         assert first.workers == 2
         died = next(o for o in first.done if "DieOnce" in o.job.method)
         assert died.attempts == 2 and died.resumed
+        # a Ray task runs in this process's numerics, one learner thread (gsd_bench.numerics)
+        made = json.loads(next(o for o in first.done if o.job.method == "bc").record_path.read_text())
+        assert made["numerics"]["requested"] == "pinned" and made["numerics"]["torch_threads"] == 1
         before = mtimes(tmp_path)
         second = sw.sweep(jobs, tmp_path, backend="ray", progress=False)
         assert len(second.skipped) == 5 and mtimes(tmp_path) == before

@@ -57,7 +57,7 @@ def markdown_table(table: Table, columns: list[Column], *, with_paper: bool) -> 
                     and row.stats[c.id][0] == best[c.id]):
                 text = f"**{text}**"
             cells.append(text)
-        name = f"`{row.label}`" + (" *(reference)*" if is_reference(row.method) else "")
+        name = f"`{md_text(row.label)}`" + (" *(reference)*" if is_reference(row.method) else "")
         lines.append(f"| {name} | {len(row.seeds)} | " + " | ".join(cells) + " |")
         if with_paper and row.paper:
             cells = [fmt_pm(*row.paper[c.id]) if c.id in row.paper else ""
@@ -243,8 +243,26 @@ def render_csv(tables: list[Table]) -> str:
             for i in ci_ids:
                 ci = bootstrap_ci(orderings.seed_values(row, i, t.columns))
                 line += [_num(ci[0]), _num(ci[1])] if ci else ["", ""]
-            w.writerow(line)
+            w.writerow([_cell(v) for v in line])
     return buf.getvalue()
+
+
+def _cell(value: object) -> object:
+    """A CSV cell that a spreadsheet will not run: text opening with = + - @ (a formula) gets a
+    leading apostrophe. Numbers are written by ``_num`` and pass as they are."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "@", "-", "\t", "\r"):
+        try:
+            float(value)
+            return value
+        except ValueError:
+            return "'" + value
+    return value
+
+
+def md_text(text: str) -> str:
+    """Outside text (a method name, an override value) as literal Markdown table content."""
+    return (text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("|", "\\|")
+            .replace("`", "'"))
 
 
 def _num(x: float | None) -> str:
@@ -266,7 +284,7 @@ def render_index(files: list[tuple[str, str, list[Table]]], figures: list[Path],
     for stem, _, tables in files:
         d, s = tables[0].domain, tables[0].split
         tiers = ", ".join(f"`{t.budget}`" for t in tables)
-        methods = ", ".join(dict.fromkeys(f"`{row.label}`" for t in tables for row in t.rows))
+        methods = ", ".join(dict.fromkeys(f"`{md_text(row.label)}`" for t in tables for row in t.rows))
         seeds = " / ".join(str(max(len(row.seeds) for row in t.rows)) for t in tables)
         links = f"[{stem}.md]({stem}.md) | [{stem}.csv]({stem}.csv)"
         lines.append(f"| {d} | {s} | {tiers} | {methods} | {seeds} | {links} |")

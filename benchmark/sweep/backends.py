@@ -219,8 +219,6 @@ class RayBackend:
         self.out, self.timeout_s = out, timeout_s
         self.cpus, self.gpus = cpus_per_job, gpus_per_job
         self._started = False
-        # Plug-ins named package.module:Class next to the driver stay importable in local workers.
-        pythonpath = os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH", "")) if p)
         if not self.ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False}
             if address:
@@ -228,13 +226,15 @@ class RayBackend:
             else:
                 if workers:
                     kwargs["num_cpus"] = int(workers * cpus_per_job)
+                # Plug-ins named package.module:Class next to the driver stay importable in workers.
+                pythonpath = os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH", "")) if p)
                 kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": pythonpath}}
             self.ray.init(**kwargs)
             self._started = True
         self.slots = int(self.ray.cluster_resources().get("CPU", 0) // max(cpus_per_job, 1e-9))
-        # a worker starts with this process's numerics (pinned or native), on any node of the cluster
-        env_vars = {**child_env(), **({"PYTHONPATH": pythonpath} if not address else {})}
-        self._remote = self.ray.remote(max_retries=0, runtime_env={"env_vars": env_vars})(execute)
+        # a worker starts with this process's numerics (pinned or native), on any node of the
+        # cluster; Ray merges these variables into the job's own (e.g. its PYTHONPATH)
+        self._remote = self.ray.remote(max_retries=0, runtime_env={"env_vars": child_env()})(execute)
         self.inflight: dict[Any, Pending] = {}
 
     def __enter__(self) -> RayBackend:

@@ -159,6 +159,7 @@ def _plan(jobs: list[JobSpec], out: Path, *, force: bool) -> tuple[dict[str, Job
 def _drive(queue: deque[Pending], outcomes: dict[str, JobOutcome], out: Path, retries: int,
            progress: bool, backend, *, force: bool = False) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
@@ -190,20 +191,21 @@ def _drive(queue: deque[Pending], outcomes: dict[str, JobOutcome], out: Path, re
                 if result.status is Status.FAILED and task.attempt <= retries:
                     o.failure_path = record_failure(task.job, out, result, attempt=task.attempt,
                                                     resume=task.resume, final=False)
-                    console.print(f"[yellow]retry[/] {job_label(task.job)} (attempt {task.attempt} failed: "
-                                  f"{result.error})")
+                    console.print(f"[yellow]retry[/] {escape(job_label(task.job))} (attempt {task.attempt} failed: "
+                                  f"{escape(str(result.error))})")
                     queue.append(Pending(job=task.job, attempt=task.attempt + 1, resume=False, force=force))
                     continue
                 if result.status is Status.FAILED:
                     o.failure_path = record_failure(task.job, out, result, attempt=task.attempt,
                                                     resume=task.resume, final=True)
                     o.error = result.error
-                    console.print(f"[red]failed[/] {job_label(task.job)}: {o.error} → {show(o.failure_path)}",
+                    console.print(f"[red]failed[/] {escape(job_label(task.job))}: {escape(str(o.error))} → "
+                                  f"{escape(show(o.failure_path))}",
                                   soft_wrap=True)
                 elif result.status is Status.DONE:
                     failed_path(task.job, out).unlink(missing_ok=True)
                     o.failure_path = None
-                    console.print(f"[green]done[/] {job_label(task.job)} in {result.wall_time_s:.1f} s"
+                    console.print(f"[green]done[/] {escape(job_label(task.job))} in {result.wall_time_s:.1f} s"
                                   + (" (resumed)" if task.resume else ""), highlight=False)
                 if result.status in (Status.DONE, Status.FAILED):
                     running_path(task.job, out).unlink(missing_ok=True)
@@ -214,13 +216,14 @@ def _drive(queue: deque[Pending], outcomes: dict[str, JobOutcome], out: Path, re
 
 def print_summary(summary: SweepSummary, *, max_listed: int = 25) -> None:
     from rich.console import Console
+    from rich.markup import escape
 
     console = Console()
     console.print(
         f"[bold]sweep finished[/] in {summary.wall_time_s:.1f} s ({summary.backend}, {summary.workers} workers): "
         f"{len(summary.done)} done, {len(summary.skipped)} skipped (already finished), "
         + (f"{len(summary.busy)} running in another sweep, " if summary.busy else "")
-        + f"{len(summary.failed)} failed — results in {show(summary.out)}", highlight=False, soft_wrap=True)
+        + f"{len(summary.failed)} failed — results in {escape(show(summary.out))}", highlight=False, soft_wrap=True)
     for title, items in (("done", summary.done), ("failed", summary.failed), ("busy", summary.busy)):
         for o in items[:max_listed]:
             path = show(o.failure_path if o.status == Status.FAILED else o.record_path)

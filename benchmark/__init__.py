@@ -36,17 +36,20 @@ def evaluate(method: Any, *, domain: str = "pointmaze", split: str = "extrapolat
     ``gsd-bench evaluate`` does — and return its run record (also written under ``out``).
 
     ``method`` is a registered name (``"gsd"``, ``"pkg.module:Class"``) or a method *instance*
-    (its record is filed under ``<module>:<class>``); ``overrides`` are ``--set`` options.
+    (its record is filed under the name its class is registered as, else ``<module>:<class>``, so
+    API and CLI runs of one method meet in one row); ``overrides`` are ``--set`` options, applied
+    to the instance too and kept in the record and its job key.
     """
-    from gsd_bench.runner import JobSpec, apply_overrides, run
+    from gsd_bench.plugins import registered
+    from gsd_bench.runner import JobSpec, run
 
     instance = None if isinstance(method, str) else method
-    name = method if instance is None else f"{type(instance).__module__}:{type(instance).__qualname__}"
+    name = method
+    if instance is not None:
+        target = f"{type(instance).__module__}:{type(instance).__qualname__}"
+        name = next((n for n, ep in registered().items() if ep.value == target), target)
     job = JobSpec(method=name, domain=domain, split=split, seed=seed, budget=budget,
                   overrides={k: str(v) for k, v in (overrides or {}).items()})
-    if instance is not None:
-        apply_overrides(instance, name, job.overrides)
-        job = JobSpec(method=name, domain=domain, split=split, seed=seed, budget=budget)
     return run(job, Path(out), progress=progress, method=instance, command=["gsd_bench.evaluate", repr(name)])
 
 

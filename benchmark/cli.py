@@ -143,11 +143,35 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         job = JobSpec(method=args.method, domain=args.domain, split=args.split, seed=args.seed,
                       budget=args.budget, overrides=parse_overrides(args.set))
+        path = job.record_path(Path(args.out))
+        previous = _existing_job_key(path)
+        if previous is not None and previous != job.key() and not args.force:
+            from gsd_bench.runner import ConfigError
+
+            raise ConfigError(f"{path} holds the record of another job (key {previous}: another budget or --set "
+                              f"options); choose another --out, or pass --force to replace it")
         record = run(job, Path(args.out), resume=args.resume,
                      tensorboard_dir=Path(args.tensorboard) if args.tensorboard else None,
                      progress=not args.no_progress, command=command)
+        print(f"record: {path}" + (" (replaced this job's earlier record)" if previous == job.key() else
+                                   " (replaced another job's record: --force)" if previous else ""))
     print_record(record)
     return 0
+
+
+def _existing_job_key(path: Path) -> str | None:
+    """The job key of the record already at ``path`` ("?" for a file that is not a readable
+    record), or None when there is none."""
+    import json
+
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        key = data.get("job_key") if isinstance(data, dict) else None
+    except (OSError, ValueError):
+        return "?"
+    return key if isinstance(key, str) else "?"
 
 
 def cmd_train_expert(args: argparse.Namespace) -> int:
@@ -210,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="resume an interrupted run from its checkpoint")
     s.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard scalars to DIR")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    s.add_argument("--force", action="store_true",
+                   help="replace a record of another job (another budget or --set options) at the same path")
     numerics.add_argument(s)
     s.set_defaults(func=cmd_evaluate)
 

@@ -29,7 +29,7 @@ def test_evaluate_bc_writes_a_complete_record(tmp_path, capsys):
     assert list(rec["recovery_error"]["average"]) == ["10", "20", "30", "40", "50"]
     assert rec["pool_size"] == 100 and rec["budget"] == "smoke"
     # the kind of CPU it ran on: bit-for-bit repeatability holds only within one kind
-    assert set(rec["host"]["cpu"]) == {"vendor", "model", "torch_capability"} and rec["host"]["cpu"]["torch_capability"]
+    assert set(rec["host"]["cpu"]) == {"vendor", "model", "isa", "torch_capability"} and rec["host"]["cpu"]["torch_capability"]
     assert "recovery error" in capsys.readouterr().out
     # A learned model is checkpointed and can be re-scored without retraining to the same numbers.
     ckpt = tmp_path / "pointmaze/extrapolation/bc/seed0.ckpt"

@@ -90,3 +90,15 @@ def test_commands_and_csv_cells_built_from_records_stay_data():
     assert shlex.split(cmd)[-4:] == ["--set", "gsd:lr=1e-3; touch PWNED #", "--out", "res dir"]  # one command
     assert _cell("=HYPERLINK(\"http://x\")") == "'=HYPERLINK(\"http://x\")" and _cell("-0.5") == "-0.5"
     assert md_text("a|b<script>") == "a\\|b&lt;script&gt;"
+
+
+def test_evaluate_says_where_the_record_went_and_never_replaces_another_jobs_record_unasked(tmp_path, capsys):
+    args = ["evaluate", "--method", "oracle-full", "--budget", "smoke", "--out", str(tmp_path), "--no-progress"]
+    assert main(args) == 0
+    path = tmp_path / "pointmaze" / "extrapolation" / "oracle-full" / "seed0.json"
+    assert f"record: {path}" in capsys.readouterr().out
+    first = path.read_bytes()
+    quick = ["evaluate", "--method", "oracle-full", "--budget", "quick", "--out", str(tmp_path), "--no-progress"]
+    assert main(quick) == 2  # the same path, another job: refused, the record kept
+    assert "another job" in capsys.readouterr().err and path.read_bytes() == first
+    assert main(args) == 0 and "replaced this job's earlier record" in capsys.readouterr().out

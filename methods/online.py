@@ -150,7 +150,7 @@ class OnlineImitation:
     legacy_config: ClassVar[dict[str, Any]] = {
         "bc_mixing": "additive", "bc_warmstart_latent": "demo", "obs_norm_mode": "floor", "dec_weight_decay": 0.0,
         "constraint_form": "norm", "lambda_max": None, "lambda_update": "slack",
-        "violation_target": 0.1,
+        "violation_target": 0.1, "bc_warmstart_loss": "mse",
     }
     """Options added after the first records, at the values every earlier run used (the GSD
     constraint's included: a key a method's config lacks is ignored)."""
@@ -385,7 +385,8 @@ class OnlineImitation:
             z = torch.randn(demo.num_demos, cfg.latent_dim, generator=gen)[demo.demo]
         x = torch.cat([demo.obs, z], dim=-1)
         self.bc_warmstart_mse = bc_warmstart(self.nets["policy"], x, demo.acts, steps=cfg.bc_warmstart_steps,
-                                             lr=cfg.bc_warmstart_lr, minibatch=cfg.minibatch_size, gen=gen)
+                                             lr=cfg.bc_warmstart_lr, minibatch=cfg.minibatch_size, gen=gen,
+                                             loss=cfg.bc_warmstart_loss)
 
     def _iteration(self, env, buf: Rollout, demo: DemoTensors, gen: torch.Generator, env_seed: int,
                    progress: float) -> dict[str, float]:

@@ -34,6 +34,7 @@ __all__ = [
 
 BC_MIXINGS = ("additive", "convex")
 WARMSTART_LATENTS = ("demo", "transition")
+WARMSTART_LOSSES = ("mse", "nll")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -83,11 +84,17 @@ class PPOConfig:
     bc_warmstart_latent: str = "demo"
     """Latents of the BC warm start: ``demo`` (one prior z per demonstration) or ``transition``
     (a fresh prior z per transition, as the authors' code: the policy starts out ignoring z)."""
+    bc_warmstart_loss: str = "mse"
+    """The BC warm start's loss: ``mse`` on the mean (the log-std keeps ``init_log_std``) or ``nll``
+    (the Gaussian's negative log-likelihood, log-std trained too, as the authors' code)."""
 
     def __post_init__(self) -> None:
         check_ranges(self)
         if self.bc_mixing not in BC_MIXINGS:
             raise ValueError(f"bc_mixing must be one of {', '.join(BC_MIXINGS)}, got {self.bc_mixing!r}")
+        if self.bc_warmstart_loss not in WARMSTART_LOSSES:
+            raise ValueError(f"bc_warmstart_loss must be one of {', '.join(WARMSTART_LOSSES)}, "
+                             f"got {self.bc_warmstart_loss!r}")
         if self.bc_warmstart_latent not in WARMSTART_LATENTS:
             raise ValueError(f"bc_warmstart_latent must be one of {', '.join(WARMSTART_LATENTS)}, "
                              f"got {self.bc_warmstart_latent!r}")
@@ -259,16 +266,19 @@ def ppo_update(policy: GaussianPolicy, value: nn.Module, opt: torch.optim.Optimi
 
 
 def bc_warmstart(policy: GaussianPolicy, x: torch.Tensor, acts: torch.Tensor, *, steps: int, lr: float,
-                 minibatch: int, gen: torch.Generator) -> float:
-    """Fit the policy mean to demo actions (MSE, i.e. the NLL at a fixed std); the log-std keeps
-    its initial value so that online exploration starts as configured. Returns the final MSE."""
-    opt = adam(policy.body.parameters(), lr=lr)
-    loss = torch.zeros(())
+                 minibatch: int, gen: torch.Generator, loss: str = "mse") -> float:
+    """Fit the policy to demo actions: ``mse`` fits the mean (the NLL at a fixed std; the log-std
+    keeps its initial value, so online exploration starts as configured), ``nll`` the Gaussian's
+    log-likelihood with the log-std trained too (the authors'). Returns the last minibatch's MSE."""
+    nll = loss == "nll"
+    opt = adam(list(policy.body.parameters()) + ([policy.log_std] if nll else []), lr=lr)
+    mse = torch.zeros(())
     mb = min(minibatch, len(x))
     for _ in range(steps):
         j = sample_rows(len(x), mb, gen)
-        loss = (policy.mean(x[j]) - acts[j]).pow(2).mean()
+        mse = (policy.mean(x[j]) - acts[j]).pow(2).mean()
+        objective = -policy.log_prob(x[j], acts[j]).mean() if nll else mse
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        objective.backward()
         opt.step()
-    return float(loss.detach())
+    return float(mse.detach())

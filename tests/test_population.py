@@ -265,6 +265,36 @@ def test_p3_members_equal_single_runs_on_drivelaneshift():
         assert not _nets_equal(members[k], single), k
 
 
+def test_the_authors_warm_start_per_transition_with_nll_keeps_members_equal_to_single_runs():
+    task, train = _task("pointmaze")
+    budget = Budget(tier="smoke", env_steps=1000, pool_size=10)
+    overrides = {"bc_warmstart_steps": "40", "update_interval": "500", "bc_warmstart_loss": "nll",
+                 "bc_warmstart_latent": "transition"}
+    members = []
+    for _ in range(2):
+        m = make_method("ig-condist")
+        m.set_overrides(overrides)
+        members.append(m)
+    population_class(members[0])(members, [3, 4]).fit(task, train, budget=budget)
+    for k, seed in enumerate([3, 4]):
+        single = make_method("ig-condist")
+        single.set_overrides(overrides)
+        single.fit(task, train, budget=budget, seed=seed)
+        assert not _nets_equal(members[k], single), k
+
+
+def test_the_nll_warm_start_trains_the_log_std_and_the_mse_one_keeps_it():
+    from gsd_bench.methods.ppo import GaussianPolicy, bc_warmstart
+
+    g = torch.Generator().manual_seed(0)
+    x, acts = torch.randn(64, 4, generator=g), torch.rand(64, 2, generator=g) * 0.2
+    for loss, moves in (("mse", False), ("nll", True)):
+        torch.manual_seed(0)
+        policy = GaussianPolicy(4, 2, [16], -np.ones(2), np.ones(2), -0.5)
+        bc_warmstart(policy, x, acts, steps=20, lr=1e-2, minibatch=32, gen=torch.Generator().manual_seed(1), loss=loss)
+        assert (not torch.equal(policy.log_std.detach(), torch.full((2,), -0.5))) == moves, loss
+
+
 def test_p3_members_equal_single_runs_on_halfcheetah():
     # member-seeded resets of one batched MuJoCo simulator (one copy per member, 2 iterations)
     task, train = _task("halfcheetah")

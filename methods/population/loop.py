@@ -297,7 +297,8 @@ class PopulationOnline:
             z = self.rng.randn(self.demo.num_demos, cfg.latent_dim)[:, self.demo.demo]
         x = torch.cat([self.demo.obs.expand(self.P, -1, -1), z], dim=-1)
         mse = bc_warmstart(self.nets["policy"], x, self.demo.acts, steps=cfg.bc_warmstart_steps,
-                           lrs=[c.bc_warmstart_lr for c in self.cfgs], minibatch=cfg.minibatch_size, rng=self.rng)
+                           lrs=[c.bc_warmstart_lr for c in self.cfgs], minibatch=cfg.minibatch_size, rng=self.rng,
+                           loss=cfg.bc_warmstart_loss)
         for m, v in zip(self.members, mse):
             m.bc_warmstart_mse = v
 

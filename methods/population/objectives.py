@@ -292,17 +292,20 @@ def ppo_update(policy: EnsembleGaussianPolicy, value, opt: MemberAdam, params: S
 
 
 def bc_warmstart(policy: EnsembleGaussianPolicy, x: torch.Tensor, acts: torch.Tensor, *, steps: int,
-                 lrs: Sequence[float], minibatch: int, rng: MemberRandom) -> list[float]:
+                 lrs: Sequence[float], minibatch: int, rng: MemberRandom, loss: str = "mse") -> list[float]:
     """``ppo.bc_warmstart`` per member: x (P, D, …), acts (D, act_dim) shared; returns the MSEs."""
-    body = list(policy.body.parameters())
-    opt = MemberAdam([(body, list(lrs), [0.0] * len(lrs))], x.shape[0])  # ppo.bc_warmstart's adam(body, lr)
-    loss = torch.zeros(x.shape[0], device=x.device)
+    nll = loss == "nll"
+    params = list(policy.body.parameters()) + ([policy.log_std] if nll else [])
+    opt = MemberAdam([(params, list(lrs), [0.0] * len(lrs))], x.shape[0])  # ppo.bc_warmstart's adam(params, lr)
+    mse = torch.zeros(x.shape[0], device=x.device)
     mb = min(minibatch, x.shape[1])
     for _ in range(steps):
         j = rng.sample_rows(x.shape[1], mb)
-        err = (policy.mean(take(x, j)) - acts[j]).pow(2)
-        loss = err.reshape(err.shape[0], -1).mean(-1)
+        xj = take(x, j)
+        err = (policy.mean(xj) - acts[j]).pow(2)
+        mse = err.reshape(err.shape[0], -1).mean(-1)
+        objective = -policy.log_prob(xj, acts[j]).mean(-1) if nll else mse
         opt.zero_grad()
-        loss.sum().backward()
+        objective.sum().backward()
         opt.step()
-    return loss.detach().tolist()
+    return mse.detach().tolist()

@@ -5,9 +5,11 @@
 Each measurement is a fresh process (the mode is fixed when gsd_bench loads): GSD trains for
 ``--steps`` environment steps, then its pool of ``--pool`` behaviours is rolled out and scored.
 The modes alternate, ``--rounds`` times each, so both see the same machine load; the table gives
-the median CPU time of the process (``time.process_time``: on a shared machine it counts the work
-done, not the waiting) and the ratio pinned / native (above 1: pinned is slower). The ratio is the
-figure; absolute times drift.
+medians and the ratio pinned / native (above 1: pinned is slower). The loop is timed in CPU time of
+the process (``time.process_time``: on a shared machine it counts the work done, not the waiting;
+both modes train on one torch thread). The evaluation is timed in wall time: natively torch uses
+every core there, and its idle threads' spinning would count as CPU time. The ratio is the figure;
+absolute times drift.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ def main() -> None:
     ap.add_argument("--pool", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
-    print("| domain | loop pinned (CPU s) | loop native (CPU s) | loop ratio | eval pinned (CPU s) | eval native (CPU s) "
+    print("| domain | loop pinned (CPU s) | loop native (CPU s) | loop ratio | eval pinned (wall s) | eval native (wall s) "
           "| eval ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for domain in args.domains.split(","):
@@ -69,10 +71,10 @@ def main() -> None:
                 got = measure(domain, mode, args.steps, args.pool)
                 assert got["mode"] == ("native" if mode == "native" else "pinned"), got
                 runs[mode].append(got)
-        med = {m: {k: statistics.median(r[k] for r in rs) for k in ("fit_s", "eval_s")} for m, rs in runs.items()}
+        med = {m: {k: statistics.median(r[k] for r in rs) for k in ("fit_s", "eval_wall_s")} for m, rs in runs.items()}
         print(f"| {domain} | {med['pinned']['fit_s']:.1f} | {med['native']['fit_s']:.1f} | "
-              f"{med['pinned']['fit_s'] / med['native']['fit_s']:.2f} | {med['pinned']['eval_s']:.2f} | "
-              f"{med['native']['eval_s']:.2f} | {med['pinned']['eval_s'] / med['native']['eval_s']:.2f} |", flush=True)
+              f"{med['pinned']['fit_s'] / med['native']['fit_s']:.2f} | {med['pinned']['eval_wall_s']:.2f} | "
+              f"{med['native']['eval_wall_s']:.2f} | {med['pinned']['eval_wall_s'] / med['native']['eval_wall_s']:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

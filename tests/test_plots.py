@@ -129,7 +129,7 @@ def test_record_plots_refuse_mixed_tiers(records, tmp_path):
 
 
 def test_latent_grid_measures_the_factor(toy_checkpoints):
-    model = plots.load_checkpoint(toy_checkpoints["LatentToy"])
+    model = plots.load_checkpoint(toy_checkpoints["LatentToy"], method=f"{TOY_MODULE}:LatentToy")
     assert model.method.fitted_on == "interpolation"  # load() ran
     axis, factors, returns = plots.latent_grid(model, extent=3.0, resolution=13)
     still = axis[:, None].repeat(13, axis=1) > 2.0  # maps are indexed [z1, z0]
@@ -139,7 +139,8 @@ def test_latent_grid_measures_the_factor(toy_checkpoints):
 
 
 def test_latent_plot(toy_checkpoints, tmp_path):
-    assert_real_png(plots.plot_latent(toy_checkpoints["LatentToy"], tmp_path / "latent.png", resolution=31))
+    assert_real_png(plots.plot_latent(toy_checkpoints["LatentToy"], tmp_path / "latent.png", resolution=31,
+                                      method=f"{TOY_MODULE}:LatentToy"))
 
 
 def test_latent_coverage_counts_cells_per_interval_and_weighs_them_by_the_prior():
@@ -171,7 +172,7 @@ def test_latent_plot_via_cli_writes_the_map_and_its_coverage(toy_checkpoints, tm
 
     # Given the toy: ω = tanh(z₀) on PointMaze (range [−1, 1]), standing still where z₁ > 2
     assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["LatentToy"]), "--out", str(tmp_path),
-                 "--resolution", "13"]) == 0
+                 "--resolution", "13", "--method", f"{TOY_MODULE}:LatentToy"]) == 0
     (png,) = tmp_path.glob("latent-pointmaze-interpolation-*-seed0.png")
     assert_real_png(png, min_kb=5)
     cov = json.loads(png.with_name(png.stem + ".coverage.json").read_text())
@@ -200,16 +201,21 @@ def test_latent_plot_via_cli_writes_the_map_and_its_coverage(toy_checkpoints, tm
 
 def test_pointmaze_plot_via_cli(toy_checkpoints, tmp_path, capsys):
     ckpt = toy_checkpoints["LatentToy"]
-    assert main(["plot", "pointmaze", "--checkpoint", str(ckpt), "--out", str(tmp_path), "--resolution", "25"]) == 0
+    assert main(["plot", "pointmaze", "--checkpoint", str(ckpt), "--out", str(tmp_path), "--resolution", "25",
+                 "--method", f"{TOY_MODULE}:LatentToy"]) == 0
     (png,) = tmp_path.glob("fig2-pointmaze-interpolation-*-seed0.png")
     assert_real_png(png, min_kb=30)
 
 
 def test_latent_plots_need_a_latent_method(toy_checkpoints, tmp_path, capsys):
     with pytest.raises(ConfigError, match="no behaviors_for_latents"):
-        plots.plot_latent(toy_checkpoints["NoLatents"], tmp_path / "x.png")
-    assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["NoLatents"]), "--out", str(tmp_path)]) == 2
+        plots.plot_latent(toy_checkpoints["NoLatents"], tmp_path / "x.png", method=f"{TOY_MODULE}:NoLatents")
+    assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["NoLatents"]), "--out", str(tmp_path),
+                 "--method", f"{TOY_MODULE}:NoLatents"]) == 2
     assert "latent method" in capsys.readouterr().err
+    # a checkpoint naming an unregistered module is not loaded unless the user names it
+    assert main(["plot", "latent", "--checkpoint", str(toy_checkpoints["LatentToy"]), "--out", str(tmp_path)]) == 2
+    assert "never imported" in capsys.readouterr().err
     assert main(["plot", "latent", "--checkpoint", str(tmp_path), "--out", str(tmp_path)]) == 2
     assert "not a checkpoint folder" in capsys.readouterr().err
 
@@ -246,7 +252,7 @@ def test_reference_curves_come_first_dotted_grey_and_dicts_are_validated(records
     # then the declared reference rows lead the legend and are drawn dotted grey, in their order
     methods = plots._methods(recs)
     assert methods[:2] == ["oracle-full", "oracle-train"] and "oracle-full (x=1)" in methods[2:]
-    style = plots._colors(methods, plots._reference_ranks(recs))
+    style = plots._colors(methods, plots._reference_ranks(recs), {r.label: r.method for r in recs})
     assert style["oracle-full"] == {"color": "0.2", "linestyle": ":"}
     assert style["oracle-train"] == {"color": "0.55", "linestyle": ":"} and style["gsd"]["linestyle"] == "-"
     with pytest.raises(ValueError, match="normalized_return is not a finite number"):
@@ -265,7 +271,7 @@ def test_a_domain_that_declares_success_is_painted_white_where_the_task_fails(to
 
     from gsd_bench.plots.from_checkpoints import _latent_outcomes
 
-    model = plots.load_checkpoint(toy_checkpoints["LatentToy"])
+    model = plots.load_checkpoint(toy_checkpoints["LatentToy"], method=f"{TOY_MODULE}:LatentToy")
     # Given PointMaze declaring that only behaviours crossing x = 0 above y = 0.2 succeed
     spec = dataclasses.replace(model.spec, succeeded=lambda ro: model.spec.measure_factor(ro) > 0.2)
     axis, factors, returns, success = _latent_outcomes(dataclasses.replace(model, spec=spec), extent=3.0,
@@ -321,3 +327,17 @@ def test_two_extra_metrics_plot_against_each_other(tmp_path, capsys, monkeypatch
         atomic_write_json(folder / f"seed{r['seed']}.json", r)
     assert main(["plot", "metrics", "--results", str(tmp_path / "records"), "--out", str(tmp_path / "figs")]) == 0
     assert_real_png(tmp_path / "figs" / "metrics-success_rate-vs-knn_entropy-all.png", min_kb=5)
+
+
+def test_a_method_keeps_its_colour_across_figures_and_its_variants_differ_by_line_style():
+    from gsd_bench.plots.from_records import _colors, method_colour
+
+    one = _colors(["gsd", "ig"], {}, {"gsd": "gsd", "ig": "ig"})
+    other = _colors(["bc", "diffusion", "gsd", "gsd (lambda_c=5)"], {},
+                    {"bc": "bc", "diffusion": "diffusion", "gsd": "gsd", "gsd (lambda_c=5)": "gsd"})
+    assert one["gsd"]["color"] == other["gsd"]["color"] == method_colour("gsd")
+    assert other["gsd (lambda_c=5)"]["color"] == other["gsd"]["color"]
+    assert other["gsd (lambda_c=5)"]["linestyle"] != other["gsd"]["linestyle"]
+    builtin = ["gsd", "ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "bc", "bc-vae", "ibc", "bet", "diffusion"]
+    assert len({method_colour(m) for m in builtin}) == len(builtin)  # no two built-ins share a colour
+    assert method_colour("my_pkg:Method") == method_colour("my_pkg:Method")

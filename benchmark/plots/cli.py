@@ -41,11 +41,13 @@ def add_parser(subparsers) -> None:
     s = sub.add_parser("recovery", help="recovery error vs K with standard-error bands (paper Fig. 4)")
     _record_args(s)
     s.add_argument("--train", action="store_true", help="train-interval midpoints instead of test")
+    s.add_argument("--methods", help="comma-separated methods (default: all)")
     s.set_defaults(func=cmd_recovery)
 
     s = sub.add_parser("tradeoff", help="recovery error vs normalised return (paper Fig. 5)")
     _record_args(s)
     _cell_args(s)
+    s.add_argument("--methods", help="comma-separated methods (default: all)")
     s.set_defaults(func=cmd_tradeoff)
 
     s = sub.add_parser("offline", help="paper Fig. 12: the offline baselines vs GSD (preset rows), return vs recovery error")
@@ -79,6 +81,8 @@ def add_parser(subparsers) -> None:
         s.add_argument("--min-return", type=float, default=0.5,
                        help="white below this normalised return (default: 0.5)")
         s.add_argument("--seed", type=int, default=0, help="rollout / latent sampling seed (default: 0)")
+        s.add_argument("--method", help="a checkpoint of a package.module:Class method (not registered) is "
+                                        "loaded only when you name that method here")
         if name == "pointmaze":
             s.add_argument("--trajectories", type=int, default=50, help="paths drawn (default: 50)")
         s.set_defaults(func=cmd_latent if name == "latent" else cmd_pointmaze)
@@ -93,8 +97,22 @@ def _records(results: str) -> list[RunRecord]:
     return recs
 
 
+def _only(recs: list[RunRecord], methods: str | None) -> list[RunRecord]:
+    """The records of ``--methods`` (all when not given); none left is bad input."""
+    if not methods:
+        return recs
+    from gsd_bench.runner import ConfigError
+
+    wanted = [m.strip() for m in methods.split(",") if m.strip()]
+    kept = [r for r in recs if r.method in wanted]
+    if not kept:
+        raise ConfigError(f"no records of --methods {','.join(wanted)}; methods in these records: "
+                          f"{', '.join(sorted({r.method for r in recs}))}")
+    return kept
+
+
 def cmd_recovery(args: argparse.Namespace) -> int:
-    recs = _records(args.results)
+    recs = _only(_records(args.results), args.methods)
     key = "train_recovery_error" if args.train else "recovery_error"
     name = "recovery-train" if args.train else "recovery"
     tier = args.budget or (sorted({r.budget for r in recs})[0] if len({r.budget for r in recs}) == 1 else None)
@@ -105,7 +123,7 @@ def cmd_recovery(args: argparse.Namespace) -> int:
 
 
 def cmd_tradeoff(args: argparse.Namespace) -> int:
-    recs = _records(args.results)
+    recs = _only(_records(args.results), args.methods)
     tiers = sorted({r.budget for r in recs})
     tier = args.budget or (tiers[0] if len(tiers) == 1 else "all")
     path = plot_tradeoff(recs, Path(args.out) / f"tradeoff-{tier}.png", budget=args.budget, k=args.k, stat=args.stat)
@@ -151,7 +169,8 @@ def cmd_latent(args: argparse.Namespace) -> int:
     stem = Path(args.out) / checkpoint_figure_stem("latent", args.checkpoint)
     coverage = stem.with_name(f"{stem.name}.coverage.json")
     path = plot_latent(Path(args.checkpoint), stem.with_name(f"{stem.name}.png"), extent=args.extent,
-                       resolution=args.resolution, min_return=args.min_return, seed=args.seed, coverage_out=coverage)
+                       resolution=args.resolution, min_return=args.min_return, seed=args.seed, coverage_out=coverage,
+                       method=args.method)
     print(LatentCoverage.from_dict(json.loads(coverage.read_text())).table())
     print(f"wrote {path} and {coverage}")
     return 0
@@ -161,6 +180,6 @@ def cmd_pointmaze(args: argparse.Namespace) -> int:
     out = Path(args.out) / f"{checkpoint_figure_stem('pointmaze', args.checkpoint)}.png"
     path = plot_pointmaze(Path(args.checkpoint), out,
                           n_trajectories=args.trajectories, extent=args.extent, resolution=args.resolution,
-                          min_return=args.min_return, seed=args.seed)
+                          min_return=args.min_return, seed=args.seed, method=args.method)
     print(f"wrote {path}")
     return 0

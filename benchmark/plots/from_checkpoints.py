@@ -157,11 +157,12 @@ def latent_coverage(axis: np.ndarray, factors: np.ndarray, failed: np.ndarray, *
 
 
 def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution: int = 51,
-                min_return: float = 0.5, seed: int = 0, coverage_out: Path | None = None) -> Path:
+                min_return: float = 0.5, seed: int = 0, coverage_out: Path | None = None,
+                method: str | None = None) -> Path:
     """Draw the latent map to ``out``; with ``coverage_out``, also write its ``LatentCoverage`` there (JSON)."""
     from gsd_bench.io import atomic_write_json
 
-    model = load_checkpoint(checkpoint)
+    model = load_checkpoint(checkpoint, method=method)  # method: a module:Class name the user typed
     axis, factors, returns, success = _latent_outcomes(model, extent=extent, resolution=resolution, seed=seed)
     if coverage_out is not None:
         cov = latent_coverage(axis, factors, _failed(returns, success, min_return),
@@ -178,7 +179,7 @@ def plot_latent(checkpoint: Path, out: Path, *, extent: float = 3.0, resolution:
 
 
 def plot_pointmaze(checkpoint: Path, out: Path, *, n_trajectories: int = 50, extent: float = 3.0,
-                   resolution: int = 51, min_return: float = 0.5, seed: int = 0) -> Path:
+                   resolution: int = 51, min_return: float = 0.5, seed: int = 0, method: str | None = None) -> Path:
     """Paper Fig. 2 for any latent method trained on PointMaze."""
     from gsd_bench import demos as demos_mod
     from gsd_bench.domains.pointmaze import GOAL, START
@@ -186,7 +187,7 @@ def plot_pointmaze(checkpoint: Path, out: Path, *, n_trajectories: int = 50, ext
     from gsd_bench.runner import ConfigError
     from gsd_bench.splits import check_split, test_midpoints
 
-    model = load_checkpoint(checkpoint)
+    model = load_checkpoint(checkpoint, method=method)  # method: a module:Class name the user typed
     if model.job.domain != "pointmaze":
         raise ConfigError(f"plot pointmaze needs a PointMaze checkpoint; this one is {model.job.domain!r} "
                           "(use `gsd-bench plot latent` for other domains)")

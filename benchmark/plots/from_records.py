@@ -52,13 +52,38 @@ def _methods(records: list[RunRecord]) -> list[str]:
     return sorted((m for m in names if m in ranks), key=ranks.get) + [m for m in names if m not in ranks]
 
 
-def _colors(methods: list[str], ranks: Mapping[str, int]) -> dict[str, Any]:
+METHOD_COLOURS = ("gsd", "ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "bc", "bc-vae", "ibc", "bet",
+                  "diffusion")
+"""The built-in methods' places in the 20-colour palette: a method has one colour in every figure.
+Another method takes a place from its name's hash (among the palette's remaining colours)."""
+VARIANT_STYLES = ("-", "--", "-.", (0, (5, 1, 1, 1)))
+"""Line styles of one method's rows (presets, tuned selections, ``--set`` variants), in legend order."""
+
+
+def method_colour(method: str):
+    import zlib
+
     plt = pyplot()
-    cycle = plt.get_cmap("tab10")
-    others = [m for m in methods if m not in ranks]
+    palette = plt.get_cmap("tab20")
+    if method in METHOD_COLOURS:
+        return palette(METHOD_COLOURS.index(method))
+    free = range(len(METHOD_COLOURS), 20)
+    return palette(free[zlib.crc32(method.encode()) % len(free)])
+
+
+def _colors(labels: list[str], ranks: Mapping[str, int], method_of: Mapping[str, str]) -> dict[str, Any]:
+    """Each row label's line: reference rows grey and dotted; a method's colour fixed by its name,
+    its variants told apart by line style."""
     out = {m: dict(color=REFERENCE_GREYS[min(ranks[m], len(REFERENCE_GREYS) - 1)], linestyle=":")
-           for m in methods if m in ranks}
-    out.update({m: dict(color=cycle(i % 10), linestyle="-") for i, m in enumerate(others)})
+           for m in labels if m in ranks}
+    seen: dict[str, int] = {}
+    for label in labels:
+        if label in ranks:
+            continue
+        method = method_of.get(label, label)
+        k = seen.get(method, 0)
+        seen[method] = k + 1
+        out[label] = dict(color=method_colour(method), linestyle=VARIANT_STYLES[k % len(VARIANT_STYLES)])
     return out
 
 
@@ -77,7 +102,7 @@ def plot_recovery(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
-    style = _colors(methods, _reference_ranks(records))
+    style = _colors(methods, _reference_ranks(records), {r.label: r.method for r in records})
     fig, axes = plt.subplots(len(cells), 2, figsize=(11, 3.4 * len(cells)), squeeze=False, layout="constrained")
     for row, ((domain, split), recs) in enumerate(cells.items()):
         for col, stat in enumerate(("average", "worst")):
@@ -169,7 +194,7 @@ def _scatter_panels(records: list[RunRecord], x_of, y_of, labels,
     plt = pyplot()
     cells = _cells(records)
     methods = _methods(records)
-    style = _colors(methods, _reference_ranks(records))
+    style = _colors(methods, _reference_ranks(records), {r.label: r.method for r in records})
     fig, axes = plt.subplots(1, len(cells), figsize=(4.6 * len(cells) + 1.6, 4.2), squeeze=False,
                              layout="constrained")
     for ax, ((domain, split), recs) in zip(axes[0], cells.items()):
@@ -258,7 +283,7 @@ def plot_curves(records: Iterable[RunRecord | Mapping[str, Any]], out: Path, *, 
     records, budget = _select_tier(records, budget)
     plt = pyplot()
     cells, names = _cells(records), _methods(records)
-    style = _colors(names, _reference_ranks(records))
+    style = _colors(names, _reference_ranks(records), {r.label: r.method for r in records})
     panels = [p for p in CURVE_PANELS if any(p[1](pt) is not None for r in records for pt in r.extra["curve"])]
     fig, axes = plt.subplots(len(cells), len(panels), figsize=(3.2 * len(panels), 2.9 * len(cells)), squeeze=False,
                              layout="constrained")

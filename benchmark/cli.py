@@ -192,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  gsd-bench leaderboard --results results --out leaderboards\n\n"
                "exit codes: 0 success, 2 bad input (nothing written), 130 interrupted, 1 other failures "
                "(traceback in a crash log; see README)")
+    p.add_argument("--debug", action="store_true",
+                   help="on an unexpected error, print the traceback too (it always goes to the crash log)")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("list", help="domains and methods (plug-ins included)",
@@ -294,6 +296,10 @@ def main(argv: list[str] | None = None) -> int:
         return switched
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.debug:
+        import os
+
+        os.environ[DEBUG_ENV] = "1"
     args.argv = list(sys.argv[1:] if argv is None else argv)  # what a record says it was made by
     if args.command == "generate-demos" and args.strict and not args.check:
         parser.error("--strict only qualifies --check; run `gsd-bench generate-demos --check --strict`")
@@ -321,9 +327,19 @@ def main(argv: list[str] | None = None) -> int:
         return _crash(exc)
 
 
+DEBUG_ENV = "GSD_BENCH_DEBUG"
+
+
 def _crash(exc: BaseException) -> int:
-    """Exit 1 with one paragraph; the traceback goes to a crash log whose path is printed."""
+    """Exit 1 with one paragraph; the traceback goes to a crash log whose path is printed, and to
+    stderr as well with ``--debug`` (or ``GSD_BENCH_DEBUG=1``)."""
+    import os
+
     log = _write_crash_log(exc)
+    if os.environ.get(DEBUG_ENV) == "1":
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
     print(f"gsd-bench: unexpected error: {type(exc).__name__}: {exc}. This is not a problem with your "
           f"input but a failure inside gsd-bench or a plug-in method; no partial record was written. "
           f"The full traceback is in {log} — please include it when you report the problem.", file=sys.stderr)

@@ -1,6 +1,7 @@
 """The command line as a user drives it: evaluate, records, bad input."""
 
 import json
+import os
 import shutil
 import sys
 import textwrap
@@ -234,6 +235,11 @@ def test_a_plugin_that_exits_or_reports_nan_fails_loudly_with_no_record(tmp_path
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not any(out.rglob("*.json"))
+    # --debug shows the traceback too, as the crash log holds it
+    monkeypatch.delenv("GSD_BENCH_DEBUG", raising=False)
+    assert main(["--debug", "evaluate", "--method", f"badplug:{cls}", "--budget", "smoke", "--out", str(out)]) == 1
+    assert "Traceback" in capsys.readouterr().err
+    os.environ.pop("GSD_BENCH_DEBUG", None)  # set by main itself, not through monkeypatch
     sys.modules.pop("badplug", None)
 
 

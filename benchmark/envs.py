@@ -32,6 +32,16 @@ def _spaces(domain: str) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     return obs, act
 
 
+def _checked(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """An action (batch) as float32, refused unless it has ``shape`` and finite entries."""
+    a = np.asarray(action, dtype=np.float32)
+    if a.shape != shape:
+        raise ValueError(f"action has shape {a.shape}, expected {shape}")
+    if not np.isfinite(a).all():
+        raise ValueError("action holds NaN or infinite entries")
+    return a
+
+
 def _first(info: dict[str, np.ndarray]) -> dict[str, Any]:
     return {k: np.asarray(v)[0] for k, v in info.items()}
 
@@ -58,7 +68,7 @@ class DomainEnv(gym.Env):
         return obs[0], _first(info)
 
     def step(self, action):
-        obs, reward, info = self._env.step(np.asarray(action, dtype=np.float32)[None])
+        obs, reward, info = self._env.step(_checked(action, self.action_space.shape)[None])
         self._t += 1
         truncated = self._t >= self.domain.horizon
         return obs[0], float(reward[0]), False, truncated, _first(info)
@@ -71,6 +81,8 @@ class DomainVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, domain: str, max_episode_steps: int | None = None, **_: Any) -> None:
         self.domain = get_domain(domain)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self.single_observation_space, self.single_action_space = _spaces(domain)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
@@ -93,7 +105,7 @@ class DomainVectorEnv(VectorEnv):
         if self._needs_reset:  # all copies share the horizon, so they all end together
             obs, info = self.reset()
             return obs, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), info
-        obs, reward, info = self._env.step(np.asarray(actions, dtype=np.float32))
+        obs, reward, info = self._env.step(_checked(actions, self.action_space.shape))
         self._t += 1
         truncated = np.full(n, self._t >= self.domain.horizon)
         self._needs_reset = bool(truncated[0])

@@ -33,3 +33,23 @@ def test_both_documented_forms_make_the_env(form):
     obs, _ = env.reset(seed=0)
     assert obs.shape == env.observation_space.shape
     assert env.spec.max_episode_steps == get_domain("pointmaze").horizon
+
+
+def test_gymnasium_constructors_and_steps_refuse_bad_input():
+    import gymnasium as gym
+    import numpy as np
+    import pytest
+
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="num_envs"):
+            gym.make_vec("gsd_bench/PointMaze-v0", num_envs=bad, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec("gsd_bench/PointMaze-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        venv.step(np.full((3, 2), np.nan))
+    env = gym.make("gsd_bench/PointMaze-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))

@@ -441,7 +441,8 @@ class OnlineImitation:
         """Load the latest training state; returns the iteration to continue from (None: none)."""
         if self.ctx.checkpoint_dir is None:
             return None
-        loaded = read_train_state(self._state_path(), config=self.config(), nets=self.nets, opts=self.opts, gen=gen)
+        loaded = read_train_state(self._state_path(), config=self.config(), nets=self.nets, opts=self.opts, gen=gen,
+                                  legacy=self.legacy_config)
         if loaded is None:
             return None
         iteration, trace = loaded

@@ -88,8 +88,28 @@ def saved_iteration(path: Path) -> int | None:
         return None
 
 
+def same_config(saved: Any, config: Mapping[str, Any], legacy: Mapping[str, Any] | None = None) -> bool:
+    """Whether a state saved with ``saved`` (a config dict, or its JSON) was written by ``config``:
+    equal, or equal once each key added since — absent from ``saved`` — is read at its
+    ``legacy_config`` value (the setting every earlier run had). Adding an option leaves saved
+    states resumable; changing a default does not."""
+    mine = json.dumps(config, sort_keys=True, default=str)
+    if isinstance(saved, str):
+        if saved == mine:
+            return True
+        try:
+            saved = json.loads(saved)
+        except ValueError:
+            return False
+    if not isinstance(saved, dict):
+        return False
+    added = {k: v for k, v in (legacy or {}).items() if k in config and k not in saved}
+    return json.dumps({**added, **saved}, sort_keys=True, default=str) == mine
+
+
 def read_train_state(path: Path, *, config: dict, nets: Mapping[str, nn.Module],
-                     opts: Mapping[str, torch.optim.Optimizer], gen: torch.Generator) -> tuple[int, Any] | None:
+                     opts: Mapping[str, torch.optim.Optimizer], gen: torch.Generator,
+                     legacy: Mapping[str, Any] | None = None) -> tuple[int, Any] | None:
     """Load the state at ``path`` into ``nets``, ``opts`` and ``gen``; returns (iteration to continue
     from, the saved trace or None), or None when there is no state. A state written with another
     config, or one that cannot be read or does not fit, is a ``ResumeError`` saying what to do."""
@@ -102,7 +122,7 @@ def read_train_state(path: Path, *, config: dict, nets: Mapping[str, nn.Module],
     except Exception as exc:  # truncated, not a torch file, or not ours
         raise ResumeError(f"{path} cannot be resumed: it is not a readable training state "
                           f"({type(exc).__name__}: {exc}); remove it to start from scratch") from exc
-    if saved_config != json.dumps(config, sort_keys=True):
+    if not same_config(saved_config, config, legacy):
         raise ResumeError(f"{path} was written with a different config; remove it or run with the same options")
     try:
         for k, net in nets.items():

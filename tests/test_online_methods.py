@@ -205,3 +205,43 @@ def test_resume_refuses_a_state_written_with_another_config(tmp_path):
     other = JobSpec(method="ig", budget="smoke", overrides={**FAST, "lambda_i": "0.5"})
     with pytest.raises(ValueError, match="different config"):
         run(other, tmp_path, resume=True, progress=False)
+
+
+def test_a_state_saved_before_an_option_existed_still_resumes(tmp_path, monkeypatch):
+    # given a run killed after its iteration-2 checkpoint, its state rewritten as a version without
+    # the newest option (bc_warmstart_loss) would have saved it
+    import torch
+
+    from gsd_bench.api import ResumeError
+    from gsd_bench.methods.persistence import TRAIN_STATE
+
+    job = JobSpec(method="ig", budget="smoke", overrides={**FAST, "update_interval": "500", "checkpoint_every": "2"})
+
+    def kill(method: OnlineImitation, iteration: int) -> None:
+        if iteration == 3:
+            raise Interrupt("killed")
+
+    monkeypatch.setattr(OnlineImitation, "iteration_hook", staticmethod(kill))
+    with pytest.raises(Interrupt):
+        run(job, tmp_path, progress=False)
+    monkeypatch.setattr(OnlineImitation, "iteration_hook", None)
+    path = job.checkpoint_dir(tmp_path) / TRAIN_STATE
+    state = torch.load(path, weights_only=True)
+    config = json.loads(state["config"])
+    assert config.pop("bc_warmstart_loss") == "mse"
+    torch.save({**state, "config": json.dumps(config, sort_keys=True)}, path)
+    # then it resumes: the missing key reads at its legacy value, the one every earlier run had
+    from gsd_bench.api import RunContext
+    from gsd_bench.methods.ig import IG
+    from gsd_bench.runner import make_task
+
+    m = IG()
+    m.set_overrides(dict(job.overrides))
+    m.preset, m.cfg = m._resolve("pointmaze", "extrapolation")
+    m._build(make_task(get_domain("pointmaze"), "extrapolation", ()))
+    m.ctx = RunContext(checkpoint_dir=job.checkpoint_dir(tmp_path), resume=True, progress=False)
+    assert m._resume(torch.Generator()) == 2
+    # and a state whose option differs from the run's is still refused
+    torch.save({**state, "config": json.dumps({**config, "bc_warmstart_loss": "nll"}, sort_keys=True)}, path)
+    with pytest.raises(ResumeError, match="different config"):
+        m._resume(torch.Generator())

@@ -882,3 +882,17 @@ def test_off_the_cpu_a_rollout_draws_each_members_noise_at_once_from_its_own_str
     reseeded = rollout([7, 6])
     assert torch.equal(reseeded.raw[:, 1], buf.raw[:, 1])
     assert not torch.equal(reseeded.raw[:, 0], buf.raw[:, 0])
+
+
+def test_a_population_state_saved_before_an_option_existed_is_still_its_own():
+    members = [make_method("gsd") for _ in range(2)]
+    for m in members:
+        m.preset, m.cfg = m._resolve("drivelaneshift", "extrapolation")
+    pop = population_class(members[0])(members, [0, 1])
+    entries = json.loads(pop.identity())
+    for e in entries:
+        assert e["config"].pop("bc_warmstart_loss") == "mse"
+    assert pop._same_members(json.dumps(entries))
+    entries[1]["config"]["bc_warmstart_loss"] = "nll"
+    assert not pop._same_members(json.dumps(entries))
+    assert not pop._same_members(json.dumps(entries[:1]))

@@ -41,7 +41,7 @@ from gsd_bench.api import Budget, ResumeError, Task, atomic_write_bytes, curve_i
 from gsd_bench.methods.blocks import DemoTensors, demo_tensors, obs_clip, observation_normaliser
 from gsd_bench.methods.decoder import gaussian_log_prob
 from gsd_bench.methods.online import OnlineConfig, OnlineImitation
-from gsd_bench.methods.persistence import TRAIN_STATE, saved_iteration
+from gsd_bench.methods.persistence import TRAIN_STATE, same_config, saved_iteration
 from gsd_bench.methods.population.elementwise import softplus
 from gsd_bench.methods.population.ensemble import Ensemble, ensemble_of
 from gsd_bench.methods.population.envs import MemberEnvs
@@ -385,13 +385,26 @@ class PopulationOnline:
                 if m.ctx.checkpoint_dir is not None:
                     m._save_state(iteration, self.rng.gens[k])
 
+    def _same_members(self, saved: str) -> bool:
+        """Whether a saved population's identity is this one's: the same seeds, and configs equal up
+        to options added since (``persistence.same_config``)."""
+        if saved == self.identity():
+            return True
+        try:
+            entries = json.loads(saved)
+        except ValueError:
+            return False
+        return (isinstance(entries, list) and len(entries) == len(self.members)
+                and all(isinstance(e, dict) and e.get("seed") == s and same_config(e.get("config"), m.config(), m.legacy_config)
+                        for e, s, m in zip(entries, self.seeds, self.members)))
+
     def _resume(self) -> int | None:
         """Continue from the population's state, else from its members' single-run states when
         all are at one iteration; None: start from scratch."""
         if self.state_path is not None and Path(self.state_path).exists():
             try:
                 state = torch.load(self.state_path, weights_only=True, map_location="cpu")
-                mine = state["members"] == self.identity()
+                mine = self._same_members(state["members"])
                 saved_on = state.get("device", "cpu")  # states written before the device was kept were CPU's
             except Exception as exc:
                 raise ResumeError(f"{self.state_path} cannot be resumed: it is not a readable population state "

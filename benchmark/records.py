@@ -234,8 +234,8 @@ def _problem(rec: RunRecord) -> str | None:
     if not _finite(rec.normalized_return) or abs(rec.normalized_return) > LIMIT:
         return "normalized_return is not a finite number"
     for key in ("recovery_error", "train_recovery_error"):
-        table = getattr(rec, key) or {}
-        if any(abs(table[stat][str(k)]) > LIMIT for stat in STATISTICS for k in KS):
+        table = getattr(rec, key)
+        if table and any(abs(table[stat][str(k)]) > LIMIT for stat in STATISTICS for k in KS):
             return f"{key} holds a number beyond ±{LIMIT:g}"
     for key in ("extra_metrics", "desired", "factor_spread", "overrides", "diagnostics", "versions", "extra"):
         if not isinstance(getattr(rec, key), dict):

@@ -257,6 +257,7 @@ def test_resume_with_another_config_is_exit_2(tmp_path, capsys):
     assert main(["evaluate", "--method", "gsd", "--budget", "smoke", "--out", str(out), "--no-progress",
                  "--set", "checkpoint_every=1"]) == 0
     capsys.readouterr()
+    (out / "pointmaze" / "extrapolation" / "gsd" / "seed0.json").unlink()  # as a run killed before its record
     code, err = run_cli(["evaluate", "--method", "gsd", "--budget", "smoke", "--out", str(out), "--no-progress",
                          "--resume", "--set", "checkpoint_every=1", "--set", "lambda_c=2.0"], capsys)
     assert code == 2 and "different config" in err and "Traceback" not in err

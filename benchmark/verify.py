@@ -208,6 +208,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     failing = [v for v in verdicts if v.fails]
     counts = {k: sum(v.verdict == k for v in verdicts) for k in ("bit-identical", "different", "stale", "skipped",
                                                                   "failed")}
-    print("verify: " + ", ".join(f"{n} {k}" for k, n in counts.items() if n) +
-          (f"; {len(failing)} pinned record(s) did not reproduce" if failing else "; every pinned record reproduced"))
+    pinned = sum(v.mode == "pinned" for v in verdicts)
+    outcome = (f"{len(failing)} of {pinned} pinned record(s) did not reproduce" if failing else
+               f"every pinned record reproduced ({pinned})" if pinned else
+               "no pinned record in the sample: the native ones repeat only on the CPU kind they name")
+    print("verify: " + ", ".join(f"{n} {k}" for k, n in counts.items() if n) + "; " + outcome)
     return 1 if failing else 0

@@ -19,7 +19,11 @@ if TYPE_CHECKING:
 
 def tuning_root(row: Row, records_dir: str) -> str:
     """The ``gsd-bench tune --out`` folder of a selected row (``<root>/<point>/<domain>/…``)."""
+    from gsd_bench.tuning_rules import FRESH_FOLDER
+
     root = row.records[0].path.parents[4]
+    if root.name == FRESH_FOLDER:  # <root>/fresh/<point>/<domain>/…
+        root = root.parent
     for base in (Path(records_dir), Path(records_dir).resolve()):
         try:
             return f"{records_dir}/{root.relative_to(base).as_posix()}"
@@ -46,19 +50,30 @@ def apply_selections(records: list[RunRecord], results: Path,
             continue
         roots.append(path.parent.resolve())
         entries += [dict(e, _root=str(path.parent)) for e in found]
-    out = []
+    from gsd_bench.commandlines import format_seeds
+    from gsd_bench.tuning_rules import FRESH_FOLDER
+
+    out, by_entry, fresh_by_entry = [], defaultdict(list), defaultdict(list)
     for rec in records:
         where = rec.path.resolve() if rec.path is not None else None
         root = None if where is None else next((r for r in roots if r in where.parents), None)
         if root is None:
             out.append(rec)
             continue
-        grid.append(rec)
-        for e in entries:
+        fresh = where.relative_to(root).parts[0] == FRESH_FOLDER
+        if not fresh:
+            grid.append(rec)
+        for i, e in enumerate(entries):
             if (Path(e["_root"]).resolve() == root and (e["method"], e["domain"], e["split"], e["budget"])
                     == (rec.method, rec.domain, rec.split, rec.budget)
                     and e["overrides"] == rec.overrides):
-                out.append(dataclasses.replace(rec, selection=e["rule"]))
+                if not fresh:
+                    by_entry[i].append(dataclasses.replace(rec, selection=e["rule"]))
+                elif rec.seed not in (e.get("seeds") or []):
+                    label = f"{e['rule']}, fresh seeds (selected on {format_seeds(e.get('seeds') or [])})"
+                    fresh_by_entry[i].append(dataclasses.replace(rec, selection=label))
+    for i in range(len(entries)):  # a selected row is scored on fresh seeds where they exist
+        out += fresh_by_entry[i] or by_entry[i]
     return out, entries, grid
 
 

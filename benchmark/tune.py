@@ -33,7 +33,7 @@ from typing import Any
 
 from gsd_bench import numerics
 
-from gsd_bench.tuning_rules import (RETURN_TOLERANCE, RULE_DOCS, RULES, SELECTION_FILE, PointScore,  # noqa: F401
+from gsd_bench.tuning_rules import (FRESH_FOLDER, RETURN_TOLERANCE, RULE_DOCS, RULES, SELECTION_FILE, PointScore,  # noqa: F401
                                      TuneError, load_selection, score_points, select, selection)
 
 
@@ -72,6 +72,19 @@ def _text(value: Any) -> str:
 def point_label(overrides: dict[str, str]) -> str:
     """A grid point's folder name, e.g. ``lambda_c=0.5,lambda_i=0.99`` (``preset`` for none)."""
     return ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "preset"
+
+
+def fresh_jobs(chosen: list[dict[str, Any]], seeds: list[int]) -> list:
+    """Each selected point (of every rule, once) on the fresh ``seeds``, in ``<out>/fresh/<point>/``."""
+    from gsd_bench.runner import JobSpec
+
+    jobs = {}
+    for e in chosen:
+        for seed in seeds:
+            job = JobSpec(method=e["method"], domain=e["domain"], split=e["split"], seed=seed, budget=e["budget"],
+                          overrides=dict(e["overrides"]), folder=f"{FRESH_FOLDER}/{point_label(e['overrides'])}")
+            jobs[(job.key(), job.folder)] = job
+    return list(jobs.values())
 
 
 def grid_jobs(methods: list[str], domains: list[str], splits: list[str], seeds: list[int], budget: str) -> list:
@@ -122,6 +135,10 @@ def add_parser(subparsers) -> None:
                         "default: cpu)")
     s.add_argument("--dry-run", action="store_true", help="print the grid and exit")
     s.add_argument("--select-only", action="store_true", help="do not run anything; select from existing records")
+    s.add_argument("--fresh-seeds", metavar="SEEDS",
+                   help="then run each selected point on these seeds too (e.g. 5-9, none of --seeds) into "
+                        "<out>/fresh/<point>/: the leaderboard scores a selected row on them, not on the seeds "
+                        "that chose it")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     numerics.add_argument(s)
     s.set_defaults(func=cmd_tune)
@@ -137,6 +154,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         if not values:
             raise argparse.ArgumentTypeError(f"{name} lists nothing")
     seeds = parse_seeds(args.seeds)
+    fresh = parse_seeds(args.fresh_seeds) if args.fresh_seeds else []
+    if set(fresh) & set(seeds):
+        raise TuneError(f"--fresh-seeds {args.fresh_seeds} shares seeds with --seeds {args.seeds}; fresh seeds are "
+                        f"ones the selection never saw (e.g. --seeds 0-4 --fresh-seeds 5-9)")
     out = Path(args.out)
     jobs = grid_jobs(methods, domains, splits, seeds, args.budget)
     check_jobs(jobs)
@@ -155,7 +176,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print_summary(summary)
         failed = len(summary.failed)
     wanted = {(j.method, j.domain, j.split, j.budget, json.dumps(j.overrides, sort_keys=True)) for j in jobs}
-    records = [r for r in load_records(out) if (r["method"], r["domain"], r["split"], r["budget"],
+    records = [r for r in load_records(out) if r["seed"] in seeds and (r["method"], r["domain"], r["split"], r["budget"],
                                                 json.dumps(r.get("overrides") or {}, sort_keys=True)) in wanted]
     if not records:
         raise TuneError(f"no finished records of this grid under {out}; run without --select-only first")
@@ -167,4 +188,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for e in chosen:
         print(f"{e['domain']}/{e['split']}/{e['method']} [{e['rule']}]: {point_label(e['overrides'])}")
     print(f"wrote {out / SELECTION_FILE}")
+    if fresh and not args.select_only:
+        summary = sweep(fresh_jobs(chosen, fresh), out, backend=args.backend, workers=args.workers,
+                        retries=args.retries, address=args.address, progress=not args.no_progress,
+                        population=args.population, device=args.device)
+        print_summary(summary)
+        failed += len(summary.failed)
     return 1 if failed else 0

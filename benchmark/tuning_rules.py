@@ -14,6 +14,8 @@ from typing import Any, Iterable
 RULES = ("train", "paper")
 RETURN_TOLERANCE = 0.05
 SELECTION_FILE = "selection.json"
+FRESH_FOLDER = "fresh"
+"""Where in a tuning folder the selected points' runs on fresh seeds live: ``<out>/fresh/<point>/``."""
 RULE_DOCS = {
     "train": "least train-midpoint avg recovery error at K=10 among points within 0.05 of the best return "
              "(never looks at the test intervals)",

@@ -136,3 +136,37 @@ def test_a_jobs_folder_places_it_without_changing_its_key(tmp_path):
     for bad in ("../elsewhere", "/abs"):
         with pytest.raises(ConfigError, match="relative path"):
             JobSpec(method="ig", folder=bad)
+
+
+def test_a_selected_row_is_scored_on_fresh_seeds_when_they_exist(tmp_path, monkeypatch):
+    # given a finished grid on seeds 0-1 and its selection
+    root = tmp_path / "records" / "tuning"
+    monkeypatch.setattr(tune, "grid_points", lambda m, d, s: [{"lambda_i": "0.9"}, {"lambda_i": "0.8"}])
+    grid_records(root, "ig", {"lambda_i=0.9": ({"lambda_i": "0.9"}, 0.2, 0.9),
+                              "lambda_i=0.8": ({"lambda_i": "0.8"}, 0.1, 0.5)})
+    assert main(["tune", "--methods", "ig", "--domains", "halfcheetah", "--splits", "interpolation",
+                 "--seeds", "0-1", "--out", str(root), "--select-only"]) == 0
+    chosen = json.loads((root / "selection.json").read_text())["selected"]
+    # the fresh jobs: each selected point once, seeds the selection never saw, in <out>/fresh/<point>/
+    jobs = tune.fresh_jobs(chosen, [5, 6])
+    assert sorted((j.folder, j.seed) for j in jobs) == [("fresh/lambda_i=0.8", 5), ("fresh/lambda_i=0.8", 6),
+                                                        ("fresh/lambda_i=0.9", 5), ("fresh/lambda_i=0.9", 6)]
+    assert main(["tune", "--methods", "ig", "--domains", "halfcheetah", "--splits", "interpolation", "--seeds", "0-1",
+                 "--fresh-seeds", "1-2", "--out", str(root), "--select-only"]) == 2  # overlaps the selection seeds
+    # when the paper rule's point has run on fresh seeds 5-6 (worse there than on the seeds that chose it)
+    for seed in (5, 6):
+        rec = make_record("ig", seed, 0.4, ret=0.5)
+        rec["overrides"] = {"lambda_i": "0.8"}
+        rec["job_key"] += f"fresh{seed}"
+        write(root / "fresh" / "lambda_i=0.8", rec)
+    # then the leaderboard scores that row on the fresh seeds, says so, and the selection is unchanged
+    write_leaderboards(tmp_path / "records", tmp_path / "lb", figures=False)
+    md = (tmp_path / "lb" / "halfcheetah-interpolation.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| `ig [paper-selected, fresh seeds"))
+    assert "(selected on 0-1)" in row and "| 2 | 0.400" in row
+    assert "`ig [train-selected] (lambda_i=0.9)`" in md  # no fresh seeds yet: its selection seeds, as before
+    assert "--seeds 0-1 --fresh-seeds 5-6" in md
+    assert main(["tune", "--methods", "ig", "--domains", "halfcheetah", "--splits", "interpolation",
+                 "--seeds", "0-1", "--out", str(root), "--select-only"]) == 0
+    again = json.loads((root / "selection.json").read_text())["selected"]
+    assert {e["rule"]: e["overrides"] for e in again} == {e["rule"]: e["overrides"] for e in chosen}

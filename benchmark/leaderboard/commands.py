@@ -4,6 +4,7 @@ leaderboard over the records, and the ``gsd-bench plot`` that redraws a checkpoi
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -53,8 +54,11 @@ def reproduce_commands(table: Table, records_dir: str, out_dir: str, sweep_out: 
             from gsd_bench.selections import tuning_root
 
             root = tuning_root(row, records_dir)
-            if row.method not in tuned[(root, format_seeds(row.seeds))]:
-                tuned[(root, format_seeds(row.seeds))].append(row.method)
+            picked = re.search(r"fresh seeds \(selected on ([0-9,-]*)\)", row.selection)
+            seeds = (f"{picked.group(1)} --fresh-seeds {format_seeds(row.seeds)}" if picked
+                     else format_seeds(row.seeds))
+            if row.method not in tuned[(root, seeds)]:
+                tuned[(root, seeds)].append(row.method)
             continue
         groups[(format_seeds(row.seeds), json.dumps(row.overrides, sort_keys=True))].append(row)
     cmds = [sweep_command(table, rows, out=sweep_out) for _, rows in sorted(groups.items())]

@@ -149,7 +149,8 @@ class Row:
     @property
     def label(self) -> str:
         opts = ", ".join(f"{k}={v}" for k, v in sorted(self.overrides.items()))
-        name = f"{self.method} [{self.selection}-selected]" if self.selection else self.method
+        rule, _, scored = (self.selection or "").partition(", ")
+        name = f"{self.method} [{rule}-selected{', ' + scored if scored else ''}]" if self.selection else self.method
         return f"{name} ({opts})" if opts else name
 
 

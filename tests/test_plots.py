@@ -338,6 +338,8 @@ def test_a_method_keeps_its_colour_across_figures_and_its_variants_differ_by_lin
     assert one["gsd"]["color"] == other["gsd"]["color"] == method_colour("gsd")
     assert other["gsd (lambda_c=5)"]["color"] == other["gsd"]["color"]
     assert other["gsd (lambda_c=5)"]["linestyle"] != other["gsd"]["linestyle"]
-    builtin = ["gsd", "ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "bc", "bc-vae", "ibc", "bet", "diffusion"]
-    assert len({method_colour(m) for m in builtin}) == len(builtin)  # no two built-ins share a colour
+    from gsd_bench.plugins import registered
+
+    learners = [m for m in registered() if not m.startswith("oracle")]
+    assert len({method_colour(m) for m in learners}) == len(learners)  # no two registered methods share a colour
     assert method_colour("my_pkg:Method") == method_colour("my_pkg:Method")

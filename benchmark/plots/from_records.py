@@ -52,23 +52,23 @@ def _methods(records: list[RunRecord]) -> list[str]:
     return sorted((m for m in names if m in ranks), key=ranks.get) + [m for m in names if m not in ranks]
 
 
-METHOD_COLOURS = ("gsd", "ig", "ig-lipz", "ig-con", "ig-condist", "ig-condist-lipz", "bc", "bc-vae", "ibc", "bet",
-                  "diffusion")
-"""The built-in methods' places in the 20-colour palette: a method has one colour in every figure.
-Another method takes a place from its name's hash (among the palette's remaining colours)."""
 VARIANT_STYLES = ("-", "--", "-.", (0, (5, 1, 1, 1)))
 """Line styles of one method's rows (presets, tuned selections, ``--set`` variants), in legend order."""
 
 
 def method_colour(method: str):
+    """One colour per method in every figure: the registered methods (reference rows aside) take
+    the 20-colour palette's places in name order; any other method a place from its name's hash."""
     import zlib
+
+    from gsd_bench.plugins import registered
 
     plt = pyplot()
     palette = plt.get_cmap("tab20")
-    if method in METHOD_COLOURS:
-        return palette(METHOD_COLOURS.index(method))
-    free = range(len(METHOD_COLOURS), 20)
-    return palette(free[zlib.crc32(method.encode()) % len(free)])
+    names = [n for n in registered() if reference_rank(n) is None]
+    if method in names:
+        return palette(names.index(method) % 20)
+    return palette(zlib.crc32(method.encode()) % 20)
 
 
 def _colors(labels: list[str], ranks: Mapping[str, int], method_of: Mapping[str, str]) -> dict[str, Any]:
